@@ -1,0 +1,21 @@
+# fem-drum on Debian 13: the same package list as scripts/fenicsx-env.
+#   docker build -t fem-drum . && docker run --rm -v "$PWD/out:/opt/fem-drum/out" fem-drum
+FROM debian:trixie
+
+COPY env/debian-packages.txt /tmp/debian-packages.txt
+RUN apt-get update \
+ && sed -e 's/#.*//' /tmp/debian-packages.txt | xargs apt-get install -y --no-install-recommends \
+ && rm -rf /var/lib/apt/lists/*
+
+ENV OMPI_ALLOW_RUN_AS_ROOT=1 \
+    OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+    OMPI_MCA_btl=self,vader \
+    OMP_NUM_THREADS=1 \
+    MPLBACKEND=Agg
+
+WORKDIR /opt/fem-drum
+COPY . .
+RUN python3 -m pip install --no-deps --no-build-isolation --break-system-packages . \
+ && fem-drum --version
+
+CMD ["python3", "demos/radial_segregation.py", "--short", "--out", "out/radial"]

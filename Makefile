@@ -1,0 +1,40 @@
+# fem-drum — `make test` and `make demo` work on a fresh Debian 12 or 13 machine.
+# Everything runs through scripts/fenicsx-env, which provides FEniCSx 0.9
+# (natively on Debian 13, else in a cached Debian 13 root filesystem).
+
+ENV     := scripts/fenicsx-env
+PYTHON  := python3
+NPROC   ?= 2
+PYTEST  := $(PYTHON) -m pytest -p no:cacheprovider
+# pytest exit code 5 means "no tests collected": treat it as the failure it is.
+CHECK5  := rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+.PHONY: test test-serial test-mpi test-slow demo demos env lint clean
+
+test: test-serial test-mpi
+
+env:
+	$(ENV) --build
+	$(ENV) $(PYTHON) -m fem_drum info
+
+test-serial: env
+	$(ENV) $(PYTEST) -m "not slow" tests; $(CHECK5)
+
+test-mpi: env
+	$(ENV) timeout 900 mpirun -n $(NPROC) $(PYTEST) -m "mpi and not slow" tests; $(CHECK5)
+
+test-slow: env
+	$(ENV) $(PYTEST) -m slow tests; $(CHECK5)
+
+demo: env
+	$(ENV) $(PYTHON) demos/radial_segregation.py --short --out out/radial
+
+demos: env
+	$(ENV) $(PYTHON) demos/radial_segregation.py --out out/radial
+
+lint:
+	$(ENV) $(PYTHON) -m ruff check . || ruff check .
+
+clean:
+	rm -rf out .pytest_cache
+	find . -name __pycache__ -prune -exec rm -rf {} +

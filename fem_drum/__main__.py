@@ -1,0 +1,3 @@
+from fem_drum.cli import main
+
+raise SystemExit(main())
