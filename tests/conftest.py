@@ -5,6 +5,7 @@ import pytest
 from mpi4py import MPI
 
 
+@pytest.hookimpl(trylast=True)
 def pytest_configure(config):
     if MPI.COMM_WORLD.rank > 0:
         reporter = config.pluginmanager.get_plugin("terminalreporter")

@@ -1,0 +1,32 @@
+"""Meshes of the drum: the interval [−R, R] (radial problem) and the rectangle
+[−R, R] × [0, L] (axial problem, periodic in y, see :mod:`fem_drum.periodic`)."""
+
+from __future__ import annotations
+
+from dolfinx import mesh as dmesh
+from mpi4py import MPI
+
+from fem_drum.scene import Domain
+
+
+def build_mesh(domain: Domain, comm: MPI.Comm = MPI.COMM_WORLD) -> dmesh.Mesh:
+    """A structured mesh of the scene's domain with cell size ≈ domain.h."""
+    R = domain.R
+    if domain.dim == 1:
+        (nx,) = domain.cells()
+        return dmesh.create_interval(comm, nx, [-R, R])
+    if domain.mesh_file is not None:
+        from fem_drum.io import read_mesh
+
+        return read_mesh(domain.mesh_file, comm)
+    nx, ny = domain.cells()
+    cell = {"triangle": dmesh.CellType.triangle, "quadrilateral": dmesh.CellType.quadrilateral}[
+        domain.cell
+    ]
+    return dmesh.create_rectangle(
+        comm,
+        [[-R, 0.0], [R, domain.L]],
+        [nx, ny],
+        cell_type=cell,
+        ghost_mode=dmesh.GhostMode.shared_facet,
+    )

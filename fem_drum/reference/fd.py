@@ -1,0 +1,163 @@
+"""Finite-difference reference for eq. (21)/(16): NumPy only, explicit Euler.
+
+Its own few lines of the model, independent of the finite-element code:
+
+    ∂ψ/∂t = ∇·[(1 − ψ²) ∇μ],   μ = artanh ψ − s(ψ, x) − ∇²ψ,
+    s = a q + (b + c q) ψ + d q ψ² + e q ψ³,   q = R² − x².
+
+Cell-centred grid on [−R, R] (× [0, L), periodic in y), conservative flux form: the
+flux (1 − ψ²)∂μ between neighbouring cells uses the mobility of the face average,
+and the walls x = ±R carry zero flux and ∂ψ/∂x = 0 (mirror ghost cells) — the paper's
+conditions (22)–(23).  ∑ψ is conserved to round-off.
+
+Explicit Euler is only stable for Δt below a limit set by the fourth-order term:
+with k² = ∑ 4/Δ² over the directions (the largest eigenvalue of the 5-point
+Laplacian), Δt ≤ 2 / (D k² + k⁴), where D ≥ 1 bounds the effective diffusivity
+(1 − ψ²) f″(ψ).  :func:`stability_limit` computes it; a larger Δt is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class UnstableStepError(ValueError):
+    """The requested explicit time step exceeds the stability limit."""
+
+
+@dataclass(frozen=True)
+class Params:
+    R: float
+    a: float
+    b: float
+    c: float | None = None
+    d: float = 0.0
+    e: float = 0.0
+
+    @property
+    def cc(self) -> float:
+        return self.a if self.c is None else self.c
+
+
+def grid(R: float, n: int, L: float | None = None, ny: int | None = None):
+    """Cell centres: x (n,) on [−R, R]; with L also y (ny,) on [0, L)."""
+    dx = 2 * R / n
+    x = -R + (np.arange(n) + 0.5) * dx
+    if L is None:
+        return x
+    dy = L / ny
+    y = (np.arange(ny) + 0.5) * dy
+    return x, y
+
+
+def effective_diffusivity(p: Params) -> float:
+    """Upper bound of (1 − ψ²) f″(ψ) over ψ ∈ (−1, 1), x ∈ [−R, R]."""
+    qmax = p.R**2
+    lin_min = min(p.b, p.b + p.cc * qmax)  # b + c q over the drum
+    return 1.0 + max(0.0, -lin_min) + 2 * abs(p.d) * qmax + 3 * abs(p.e) * qmax
+
+
+def stability_limit(p: Params, dx: float, dy: float | None = None) -> float:
+    """Largest stable explicit Euler step for grid spacings dx (and dy)."""
+    k2 = 4.0 / dx**2 + (4.0 / dy**2 if dy is not None else 0.0)
+    return 2.0 / (effective_diffusivity(p) * k2 + k2**2)
+
+
+def _check_dt(p: Params, dt: float | None, dx: float, dy: float | None, safety: float) -> float:
+    limit = stability_limit(p, dx, dy)
+    if dt is None:
+        return safety * limit
+    if not (dt > 0 and math.isfinite(dt)):
+        raise UnstableStepError(f"dt = {dt!r} must be a finite number > 0")
+    if dt > limit:
+        where = f"dx = {dx:g}" + (f", dy = {dy:g}" if dy is not None else "")
+        raise UnstableStepError(
+            f"dt = {dt:g} exceeds the explicit Euler stability limit {limit:.4g} at {where} "
+            f"(dt <= 2/(D k^2 + k^4)); use dt <= {limit:.4g} or leave dt unset for a safe choice"
+        )
+    return dt
+
+
+def _drive(psi, p: Params, q):
+    s = p.a * q + (p.b + p.cc * q) * psi
+    if p.d:
+        s = s + p.d * q * psi**2
+    if p.e:
+        s = s + p.e * q * psi**3
+    return s
+
+
+def simulate_1d(psi0, p: Params, times, dt: float | None = None, safety: float = 0.9):
+    """Integrate from t = 0; returns the profiles at ``times`` (list of arrays)."""
+    psi = np.array(psi0, dtype=float)
+    n = psi.size
+    dx = 2 * p.R / n
+    x = grid(p.R, n)
+    q = p.R**2 - x**2
+    dt_max = _check_dt(p, dt, dx, None, safety)
+    inv_dx2 = 1.0 / dx**2
+    lap = np.empty(n)
+    dpsi = np.empty(n)
+    out, t = [], 0.0
+    for t_out in times:
+        span = t_out - t
+        if span < 0:
+            raise ValueError("times must be non-decreasing and >= 0")
+        steps = math.ceil(span / dt_max - 1e-12) if span > 0 else 0
+        h = span / steps if steps else 0.0
+        for _ in range(steps):
+            lap[1:-1] = psi[2:] - 2 * psi[1:-1] + psi[:-2]
+            lap[0] = psi[1] - psi[0]
+            lap[-1] = psi[-2] - psi[-1]
+            mu = np.arctanh(psi) - _drive(psi, p, q) - lap * inv_dx2
+            mid = 0.5 * (psi[1:] + psi[:-1])
+            flux = (1 - mid * mid) * np.diff(mu) / dx
+            dpsi[:-1] = flux
+            dpsi[-1] = 0.0
+            dpsi[1:] -= flux
+            psi += (h / dx) * dpsi
+            if not np.all(np.abs(psi) < 1):
+                raise FloatingPointError(f"ψ left (-1, 1) near t = {t:.4g}: the step is too large")
+        t = t_out
+        out.append(psi.copy())
+    return out
+
+
+def simulate_2d(psi0, p: Params, L: float, times, dt: float | None = None, safety: float = 0.9):
+    """As :func:`simulate_1d` on [−R, R] × [0, L), ψ0 of shape (nx, ny), periodic in y."""
+    psi = np.array(psi0, dtype=float)
+    nx, ny = psi.shape
+    dx, dy = 2 * p.R / nx, L / ny
+    x, _ = grid(p.R, nx, L, ny)
+    q = (p.R**2 - x**2)[:, None]
+    dt_max = _check_dt(p, dt, dx, dy, safety)
+    out, t = [], 0.0
+    for t_out in times:
+        span = t_out - t
+        if span < 0:
+            raise ValueError("times must be non-decreasing and >= 0")
+        steps = math.ceil(span / dt_max - 1e-12) if span > 0 else 0
+        h = span / steps if steps else 0.0
+        for _ in range(steps):
+            ghost = np.concatenate([psi[:1], psi, psi[-1:]], axis=0)  # mirror in x
+            lap = (ghost[2:] - 2 * psi + ghost[:-2]) / dx**2
+            lap += (np.roll(psi, -1, 1) - 2 * psi + np.roll(psi, 1, 1)) / dy**2
+            mu = np.arctanh(psi) - _drive(psi, p, q) - lap
+            mid_x = 0.5 * (psi[1:] + psi[:-1])
+            fx = (1 - mid_x**2) * (mu[1:] - mu[:-1]) / dx  # interior x faces
+            psi_up = np.roll(psi, -1, 1)
+            mid_y = 0.5 * (psi + psi_up)
+            fy = (1 - mid_y**2) * (np.roll(mu, -1, 1) - mu) / dy  # face j + 1/2
+            div = np.zeros_like(psi)
+            div[:-1] += fx / dx
+            div[1:] -= fx / dx
+            div += (fy - np.roll(fy, 1, 1)) / dy
+            psi += h * div
+            if not np.all(np.abs(psi) < 1):
+                raise FloatingPointError(f"ψ left (-1, 1) near t = {t:.4g}: the step is too large")
+        t = t_out
+        out.append(psi.copy())
+    return out

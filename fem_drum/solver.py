@@ -1,0 +1,148 @@
+"""Newton's method on PETSc objects, with iterates kept inside (−1, 1).
+
+Each iteration solves J δ = F with a PETSc KSP (options prefix ``fem_drum_``; default
+direct LU with MUMPS) and updates u ← u − α δ, where α ≤ 1 is the largest step that
+keeps every ψ degree of freedom a fixed fraction (τ) of its distance away from ±1
+("fraction to the boundary").  ψ therefore never reaches ±1, where artanh and the
+free energy are singular.  The iteration stops when ‖δ‖∞ < stol with a full step,
+or ‖F‖₂ < atol; it fails (and says why) on a non-finite residual, a linear solver
+failure, a vanishing step length or too many iterations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from dolfinx import fem, la
+from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+DEFAULT_PETSC_OPTIONS = {
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+    "pc_factor_mat_solver_type": "mumps",
+}
+PREFIX = "fem_drum_"
+
+
+@dataclass
+class NewtonResult:
+    converged: bool
+    iterations: int
+    residual: float
+    reason: str = ""
+
+
+class PlainAssembler:
+    """Assembles F and J with DOLFINx (no constraints)."""
+
+    def __init__(self, residual: fem.Form, jacobian: fem.Form, u: fem.Function):
+        self.F_form, self.J_form, self.u = residual, jacobian, u
+        self.A = fpetsc.create_matrix(jacobian)
+        self.b = fpetsc.create_vector(residual)
+        W = u.function_space
+        self.du = la.create_petsc_vector(W.dofmap.index_map, W.dofmap.index_map_bs)
+
+    def residual(self) -> PETSc.Vec:
+        with self.b.localForm() as local:
+            local.set(0.0)
+        fpetsc.assemble_vector(self.b, self.F_form)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return self.b
+
+    def jacobian(self) -> PETSc.Mat:
+        self.A.zeroEntries()
+        fpetsc.assemble_matrix(self.A, self.J_form)
+        self.A.assemble()
+        return self.A
+
+    def update(self, alpha: float):
+        """u ← u − α δ on owned dofs, then refresh ghosts."""
+        self.u.x.petsc_vec.axpy(-alpha, self.du)
+        self.u.x.scatter_forward()
+
+    def destroy(self):
+        for obj in (self.A, self.b, self.du):
+            obj.destroy()
+
+
+class NewtonSolver:
+    """Damped Newton for the mixed (ψ, μ) system.
+
+    ``bounded`` are the owned local indices (into the function's array) of the ψ
+    degrees of freedom that must stay in (−1, 1); pass an empty array to switch the
+    bound off (the log-free formulation does not need it).
+    """
+
+    def __init__(
+        self,
+        assembler,
+        comm: MPI.Comm,
+        bounded: np.ndarray,
+        petsc_options: dict | None = None,
+        stol: float = 1e-10,
+        atol: float = 1e-12,
+        max_it: int = 25,
+        tau: float = 0.99,
+    ):
+        self.assembler, self.comm = assembler, comm
+        self.bounded = np.asarray(bounded, dtype=np.int64)
+        self.use_bounds = comm.allreduce(self.bounded.size, op=MPI.SUM) > 0
+        self.stol, self.atol, self.max_it, self.tau = stol, atol, max_it, tau
+        opts = PETSc.Options()
+        for key, value in {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}.items():
+            if petsc_options and key in petsc_options or not opts.hasName(PREFIX + key):
+                opts[PREFIX + key] = value
+        self.ksp = PETSc.KSP().create(comm)
+        self.ksp.setOptionsPrefix(PREFIX)
+        self.ksp.setOperators(assembler.A)
+        self.ksp.setFromOptions()
+
+    def step_length(self, psi: np.ndarray, delta: np.ndarray) -> float:
+        """Largest α ≤ 1 keeping ψ − α δ within τ of the way to ±1 (all ranks)."""
+        alpha = 1.0
+        if psi.size:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lim = np.where(
+                    delta > 0, (psi + 1.0) / delta, np.where(delta < 0, (psi - 1.0) / delta, np.inf)
+                )
+            smallest = float(lim.min())
+            alpha = min(1.0, self.tau * smallest) if np.isfinite(smallest) else 1.0
+        return self.comm.allreduce(alpha, op=MPI.MIN)
+
+    def solve(self) -> NewtonResult:
+        asm = self.assembler
+        u_arr = asm.u.x.array
+        rnorm = np.inf
+        for it in range(1, self.max_it + 1):
+            b = asm.residual()
+            rnorm = b.norm()
+            if not np.isfinite(rnorm):
+                return NewtonResult(False, it, rnorm, "non-finite residual")
+            if rnorm < self.atol:
+                return NewtonResult(True, it - 1, rnorm, "residual below atol")
+            asm.jacobian()
+            self.ksp.solve(b, asm.du)
+            if self.ksp.getConvergedReason() < 0:
+                reason = self.ksp.getConvergedReason()
+                return NewtonResult(False, it, rnorm, f"linear solver failed (KSP reason {reason})")
+            delta = asm.du.array_r
+            dnorm = self.comm.allreduce(float(np.max(np.abs(delta), initial=0.0)), op=MPI.MAX)
+            if not np.isfinite(dnorm):
+                return NewtonResult(False, it, rnorm, "non-finite Newton update")
+            # ψ dofs are the same local indices in the owned part of u and δ
+            alpha = 1.0
+            if self.use_bounds:
+                alpha = self.step_length(u_arr[self.bounded], delta[self.bounded])
+            if alpha < 1e-10:
+                return NewtonResult(False, it, rnorm, "step length vanished at the ±1 bound")
+            asm.update(alpha)
+            if alpha == 1.0 and dnorm < self.stol:
+                return NewtonResult(True, it, rnorm, "update below stol")
+        return NewtonResult(False, self.max_it, rnorm, f"no convergence in {self.max_it} iterations")
+
+    def destroy(self):
+        self.ksp.destroy()
+        self.assembler.destroy()

@@ -1,0 +1,232 @@
+"""The time loop: backward Euler steps, rejection of failed steps, records.
+
+:class:`Simulation` owns the mesh, the mixed P_k × P_k space, the solution u = (ψ, μ)
+and the previous ψ, the forms and the Newton solver of a scene.  A step whose Newton
+iteration fails is rejected — the state is restored — and retried with half the step,
+down to the scene's ``dt_min``; below that the run stops with an error that names the
+time and the last failure, keeping everything recorded so far.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import asdict, dataclass
+
+import basix.ufl
+import numpy as np
+from dolfinx import fem
+from mpi4py import MPI
+
+from fem_drum.forms import mixed_forms
+from fem_drum.mesh import build_mesh
+from fem_drum.model import Physics
+from fem_drum.scene import Scene
+from fem_drum.solver import NewtonSolver, PlainAssembler
+
+
+class StepFailure(RuntimeError):
+    """Newton failed even at the smallest allowed time step."""
+
+
+@dataclass
+class StepRecord:
+    t: float
+    dt: float
+    mass: float
+    energy: float
+    psi_min: float
+    psi_max: float
+    newton_its: int
+    rejected: int
+    wall: float
+
+
+class Simulation:
+    """A scene, discretised: call :meth:`advance` to integrate in time."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        comm: MPI.Comm = MPI.COMM_WORLD,
+        petsc_options: dict | None = None,
+        newton: dict | None = None,
+    ):
+        self.scene, self.comm = scene, comm
+        dom = scene.domain
+        self.mesh = build_mesh(dom, comm)
+        self.physics = Physics.from_scene(scene.model, dom.R)
+        el = basix.ufl.element("Lagrange", self.mesh.basix_cell(), dom.degree)
+        self.W = fem.functionspace(self.mesh, basix.ufl.mixed_element([el, el]))
+        self.V, self._psi_map = self.W.sub(0).collapse()
+        self._mu_space, self._mu_map = self.W.sub(1).collapse()
+        self.u = fem.Function(self.W, name="u")
+        self.psi_n = fem.Function(self.V, name="psi_n")
+        self.dt = fem.Constant(self.mesh, float(scene.time.dt))
+        self.forms = mixed_forms(
+            self.u, self.psi_n, self.dt, self.physics, scene.model.formulation
+        )
+        self._F = fem.form(self.forms.residual)
+        self._J = fem.form(self.forms.jacobian)
+        self._E = fem.form(self.forms.energy)
+        self._M = fem.form(self.forms.mass)
+        self.volume = comm.allreduce(
+            fem.assemble_scalar(fem.form(fem.Constant(self.mesh, 1.0) * self.forms.dx)),
+            op=MPI.SUM,
+        )
+        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        psi_map = np.asarray(self._psi_map)
+        self._psi_owned = psi_map[psi_map < n_owned]
+        self._psi_owned_V = np.flatnonzero(psi_map < n_owned)
+        bounded = self._psi_owned if scene.model.formulation == "artanh" else np.empty(0, np.int64)
+        self.solver = NewtonSolver(
+            PlainAssembler(self._F, self._J, self.u), comm, bounded, petsc_options, **(newton or {})
+        )
+        self.t = 0.0
+        self.records: list[StepRecord] = []
+        self.set_initial(lambda x: scene.initial.evaluate(x, dom))
+
+    # ------------------------------------------------------------------ state
+    @property
+    def psi(self) -> fem.Function:
+        """ψ as a function on the collapsed P_k space (a copy of the current state)."""
+        out = fem.Function(self.V, name="psi")
+        out.x.array[:] = self.u.x.array[self._psi_map]
+        return out
+
+    @property
+    def mu(self) -> fem.Function:
+        out = fem.Function(self._mu_space, name="mu")
+        out.x.array[:] = self.u.x.array[self._mu_map]
+        return out
+
+    def set_initial(self, f):
+        """ψ ← interpolant of f(x); μ ← f′(ψ) as the first Newton guess."""
+        tmp = fem.Function(self.V)
+        tmp.interpolate(f)
+        values = tmp.x.array
+        if np.any(np.abs(values) >= 1):
+            raise ValueError("initial ψ must lie strictly inside (-1, 1)")
+        self.u.x.array[self._psi_map] = values
+        x = self.V.tabulate_dof_coordinates()[:, 0]
+        s = self.physics.drive(values, x)
+        if self.scene.model.formulation == "artanh":
+            s = np.arctanh(values) - s
+        else:
+            s = -s
+        self.u.x.array[self._mu_map] = s
+        self.u.x.scatter_forward()
+        self.psi_n.x.array[:] = values
+        self.records = [self._record(0.0, 0, 0, 0.0)]
+
+    # ------------------------------------------------------------- diagnostics
+    def mass(self) -> float:
+        """Domain-normalised ∫ψ / |Ω|."""
+        return self.comm.allreduce(fem.assemble_scalar(self._M), op=MPI.SUM) / self.volume
+
+    def energy(self) -> float:
+        return self.comm.allreduce(fem.assemble_scalar(self._E), op=MPI.SUM)
+
+    def psi_range(self) -> tuple[float, float]:
+        vals = self.u.x.array[self._psi_owned]
+        lo = self.comm.allreduce(float(vals.min(initial=np.inf)), op=MPI.MIN)
+        hi = self.comm.allreduce(float(vals.max(initial=-np.inf)), op=MPI.MAX)
+        return lo, hi
+
+    def _record(self, dt, its, rejected, wall) -> StepRecord:
+        lo, hi = self.psi_range()
+        return StepRecord(self.t, dt, self.mass(), self.energy(), lo, hi, its, rejected, wall)
+
+    # ------------------------------------------------------------------ steps
+    def try_step(self, dt: float) -> tuple[bool, int, str]:
+        """One backward Euler step of size dt; on failure the state is restored."""
+        saved = self.u.x.array.copy()
+        self.dt.value = dt
+        result = self.solver.solve()
+        if not result.converged:
+            self.u.x.array[:] = saved
+            return False, result.iterations, result.reason
+        self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
+        self.t += dt
+        return True, result.iterations, result.reason
+
+    def advance(self, t_target: float, dt: float | None = None, callback=None):
+        """Step from the current time to exactly ``t_target``.
+
+        ``dt`` defaults to the scene's.  Rejected steps halve the step (down to the
+        scene's dt_min); after a success the step doubles back towards ``dt``.
+        ``callback(sim, record)`` is called after every accepted step.
+        """
+        nominal = float(dt or self.scene.time.dt)
+        dt_min = self.scene.time.dt_min
+        h = nominal
+        eps = 1e-12 * max(1.0, abs(t_target))
+        while self.t < t_target - eps:
+            h = min(h, nominal)
+            step = min(h, t_target - self.t)
+            if t_target - self.t - step < 1e-6 * step:  # no sliver of a last step
+                step = t_target - self.t
+            rejected, reason = 0, ""
+            start = _time.perf_counter()
+            while True:
+                ok, its, reason = self.try_step(step)
+                if ok:
+                    break
+                rejected += 1
+                step *= 0.5
+                if step < dt_min:
+                    raise StepFailure(
+                        f"time step rejected at t = {self.t:.6g}: Newton failed ({reason}) "
+                        f"even with dt = {2 * step:.3g} (time.dt_min = {dt_min:.3g}); "
+                        f"{len(self.records)} records kept"
+                    )
+            record = self._record(step, its, rejected, _time.perf_counter() - start)
+            self.records.append(record)
+            if callback is not None:
+                callback(self, record)
+            h = step * 2 if rejected else h
+        if abs(self.t - t_target) <= eps:  # land exactly on the requested time
+            self.t = float(t_target)
+            self.records[-1].t = self.t
+        return self.records[-1]
+
+    def relax(self, tol: float = 1e-12, dt0: float = 0.1, growth: float = 2.0,
+              dt_max: float = 1e8, max_steps: int = 200):
+        """March to the steady state with growing backward Euler steps.
+
+        Stops when max |ψⁿ⁺¹ − ψⁿ| < tol.  Backward Euler with a very large step is
+        Newton's method for the stationary problem with the mass constraint built in.
+        """
+        step = dt0
+        for _ in range(max_steps):
+            before = self.u.x.array[self._psi_owned].copy()
+            ok, its, reason = self.try_step(step)
+            if not ok:
+                step *= 0.25
+                if step < self.scene.time.dt_min:
+                    raise StepFailure(f"relaxation failed at t = {self.t:.6g}: {reason}")
+                continue
+            self.records.append(self._record(step, its, 0, 0.0))
+            change = np.max(np.abs(self.u.x.array[self._psi_owned] - before), initial=0.0)
+            change = self.comm.allreduce(float(change), op=MPI.MAX)
+            if change < tol:
+                return change
+            step = min(step * growth, dt_max)
+        raise StepFailure(f"no steady state within {max_steps} steps (last change {change:.3g})")
+
+    def profile(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x, ψ) of every ψ degree of freedom, gathered on all ranks, sorted by x.
+
+        For 1D scenes; see :func:`fem_drum.analysis.gather_dofs` for 2D."""
+        coords = self.V.tabulate_dof_coordinates()[self._psi_owned_V, 0]
+        vals = self.u.x.array[self._psi_owned]
+        xs = np.concatenate(self.comm.allgather(coords))
+        ps = np.concatenate(self.comm.allgather(vals))
+        order = np.argsort(xs, kind="stable")
+        return xs[order], ps[order]
+
+    def history(self) -> dict[str, np.ndarray]:
+        keys = list(asdict(self.records[0]))
+        return {k: np.array([getattr(r, k) for r in self.records]) for k in keys}
+
+    def close(self):
+        self.solver.destroy()
