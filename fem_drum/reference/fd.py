@@ -66,13 +66,15 @@ def stability_limit(p: Params, dx: float, dy: float | None = None) -> float:
     return 2.0 / (effective_diffusivity(p) * k2 + k2**2)
 
 
-def _check_dt(p: Params, dt: float | None, dx: float, dy: float | None, safety: float) -> float:
+def _check_dt(
+    p: Params, dt: float | None, dx: float, dy: float | None, safety: float, allow_unstable: bool
+) -> float:
     limit = stability_limit(p, dx, dy)
     if dt is None:
         return safety * limit
     if not (dt > 0 and math.isfinite(dt)):
         raise UnstableStepError(f"dt = {dt!r} must be a finite number > 0")
-    if dt > limit:
+    if dt > limit and not allow_unstable:
         where = f"dx = {dx:g}" + (f", dy = {dy:g}" if dy is not None else "")
         raise UnstableStepError(
             f"dt = {dt:g} exceeds the explicit Euler stability limit {limit:.4g} at {where} "
@@ -90,14 +92,21 @@ def _drive(psi, p: Params, q):
     return s
 
 
-def simulate_1d(psi0, p: Params, times, dt: float | None = None, safety: float = 0.9):
-    """Integrate from t = 0; returns the profiles at ``times`` (list of arrays)."""
+def simulate_1d(psi0, p: Params, times, dt: float | None = None, safety: float = 0.9,
+    allow_unstable: bool = False,
+):
+    """Integrate from t = 0; returns the profiles at ``times`` (list of arrays).
+
+    ``dt`` (default: ``safety`` × the stability limit) is shortened so that the steps
+    land on each output time.  ``allow_unstable`` lifts the refusal of steps above the
+    limit, for studying the instability itself.
+    """
     psi = np.array(psi0, dtype=float)
     n = psi.size
     dx = 2 * p.R / n
     x = grid(p.R, n)
     q = p.R**2 - x**2
-    dt_max = _check_dt(p, dt, dx, None, safety)
+    dt_max = _check_dt(p, dt, dx, None, safety, allow_unstable)
     inv_dx2 = 1.0 / dx**2
     lap = np.empty(n)
     dpsi = np.empty(n)
@@ -126,14 +135,16 @@ def simulate_1d(psi0, p: Params, times, dt: float | None = None, safety: float =
     return out
 
 
-def simulate_2d(psi0, p: Params, L: float, times, dt: float | None = None, safety: float = 0.9):
+def simulate_2d(psi0, p: Params, L: float, times, dt: float | None = None, safety: float = 0.9,
+    allow_unstable: bool = False,
+):
     """As :func:`simulate_1d` on [−R, R] × [0, L), ψ0 of shape (nx, ny), periodic in y."""
     psi = np.array(psi0, dtype=float)
     nx, ny = psi.shape
     dx, dy = 2 * p.R / nx, L / ny
     x, _ = grid(p.R, nx, L, ny)
     q = (p.R**2 - x**2)[:, None]
-    dt_max = _check_dt(p, dt, dx, dy, safety)
+    dt_max = _check_dt(p, dt, dx, dy, safety, allow_unstable)
     out, t = [], 0.0
     for t_out in times:
         span = t_out - t
