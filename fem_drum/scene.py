@@ -218,7 +218,10 @@ class Time:
     """Time stepping: backward Euler from t = 0 to ``t_end`` with step ``dt``.
 
     A step whose Newton iteration fails is rejected and retried with dt/2, down to
-    ``dt_min``.  With ``adaptive`` the step grows again after easy steps, up to ``dt_max``.
+    ``dt_min``.  With ``adaptive`` the step follows an estimate of the backward Euler
+    local error, max|ψⁿ⁺¹ − ψⁿ − (Δtₙ/Δtₙ₋₁)(ψⁿ − ψⁿ⁻¹)|/2, kept near ``tol``
+    (steps whose estimate exceeds 4·tol are redone smaller), between ``dt_min`` and
+    ``dt_max``.
     """
 
     dt: float = 0.01
@@ -227,9 +230,11 @@ class Time:
     adaptive: bool = False
     dt_min: float = 1e-9
     dt_max: float | None = None
+    tol: float = 1e-3
 
     def __post_init__(self):
         _positive("time.dt", self.dt)
+        _positive("time.tol", self.tol)
         _positive("time.t_end", self.t_end)
         _positive("time.dt_min", self.dt_min)
         if self.dt_min > self.dt:

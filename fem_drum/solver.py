@@ -68,6 +68,42 @@ class PlainAssembler:
             obj.destroy()
 
 
+class MPCAssembler:
+    """Assembles F and J with a dolfinx_mpc MultiPointConstraint (periodic axis).
+
+    Slave rows of J are identity and slave entries of F zero, so δ vanishes on slaves;
+    after each update the slaves are back-substituted from their masters.
+    """
+
+    def __init__(self, residual: fem.Form, jacobian: fem.Form, u: fem.Function, mpc):
+        import dolfinx_mpc
+
+        self._mpc_mod = dolfinx_mpc
+        self.F_form, self.J_form, self.u, self.mpc = residual, jacobian, u, mpc
+        self.A = dolfinx_mpc.assemble_matrix(jacobian, mpc, bcs=[])
+        V = mpc.function_space
+        self.b = la.create_petsc_vector(V.dofmap.index_map, V.dofmap.index_map_bs)
+        self.du = la.create_petsc_vector(V.dofmap.index_map, V.dofmap.index_map_bs)
+
+    def residual(self) -> PETSc.Vec:
+        self._mpc_mod.assemble_vector(self.F_form, self.mpc, self.b)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return self.b
+
+    def jacobian(self) -> PETSc.Mat:
+        self._mpc_mod.assemble_matrix(self.J_form, self.mpc, bcs=[], A=self.A)
+        return self.A
+
+    def update(self, alpha: float):
+        self.u.x.petsc_vec.axpy(-alpha, self.du)
+        self.u.x.scatter_forward()
+        self.mpc.backsubstitution(self.u)
+
+    def destroy(self):
+        for obj in (self.A, self.b, self.du):
+            obj.destroy()
+
+
 class NewtonSolver:
     """Damped Newton for the mixed (ψ, μ) system.
 

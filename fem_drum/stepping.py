@@ -21,7 +21,7 @@ from fem_drum.forms import mixed_forms
 from fem_drum.mesh import build_mesh
 from fem_drum.model import Physics
 from fem_drum.scene import Scene
-from fem_drum.solver import NewtonSolver, PlainAssembler
+from fem_drum.solver import MPCAssembler, NewtonSolver, PlainAssembler
 
 
 class StepFailure(RuntimeError):
@@ -56,7 +56,14 @@ class Simulation:
         self.mesh = build_mesh(dom, comm)
         self.physics = Physics.from_scene(scene.model, dom.R)
         el = basix.ufl.element("Lagrange", self.mesh.basix_cell(), dom.degree)
-        self.W = fem.functionspace(self.mesh, basix.ufl.mixed_element([el, el]))
+        W = fem.functionspace(self.mesh, basix.ufl.mixed_element([el, el]))
+        self.mpc = None
+        if dom.dim == 2:  # periodic in y: Newton on the constrained space
+            from fem_drum.periodic import periodic_constraint
+
+            self.mpc = periodic_constraint(W, dom.L)
+            W = self.mpc.function_space
+        self.W = W
         self.V, self._psi_map = self.W.sub(0).collapse()
         self._mu_space, self._mu_map = self.W.sub(1).collapse()
         self.u = fem.Function(self.W, name="u")
@@ -77,11 +84,19 @@ class Simulation:
         psi_map = np.asarray(self._psi_map)
         self._psi_owned = psi_map[psi_map < n_owned]
         self._psi_owned_V = np.flatnonzero(psi_map < n_owned)
-        bounded = self._psi_owned if scene.model.formulation == "artanh" else np.empty(0, np.int64)
-        self.solver = NewtonSolver(
-            PlainAssembler(self._F, self._J, self.u), comm, bounded, petsc_options, **(newton or {})
-        )
+        bounded = self._psi_owned
+        if self.mpc is not None:  # slaves follow their masters
+            bounded = bounded[~np.isin(bounded, self.mpc.slaves)]
+            assembler = MPCAssembler(self._F, self._J, self.u, self.mpc)
+        else:
+            assembler = PlainAssembler(self._F, self._J, self.u)
+        if scene.model.formulation != "artanh":  # no logarithm, no bound needed
+            bounded = np.empty(0, np.int64)
+        self.solver = NewtonSolver(assembler, comm, bounded, petsc_options, **(newton or {}))
         self.t = 0.0
+        self._dt_next = float(scene.time.dt)
+        self._last_increment = None
+        self._last_err = 0.0
         self.records: list[StepRecord] = []
         self.set_initial(lambda x: scene.initial.evaluate(x, dom))
 
@@ -115,7 +130,10 @@ class Simulation:
             s = -s
         self.u.x.array[self._mu_map] = s
         self.u.x.scatter_forward()
+        if self.mpc is not None:
+            self.mpc.backsubstitution(self.u)
         self.psi_n.x.array[:] = values
+        self._last_increment = None
         self.records = [self._record(0.0, 0, 0, 0.0)]
 
     # ------------------------------------------------------------- diagnostics
@@ -140,6 +158,7 @@ class Simulation:
     def try_step(self, dt: float) -> tuple[bool, int, str]:
         """One backward Euler step of size dt; on failure the state is restored."""
         saved = self.u.x.array.copy()
+        self._saved = saved
         self.dt.value = dt
         result = self.solver.solve()
         if not result.converged:
@@ -152,42 +171,77 @@ class Simulation:
     def advance(self, t_target: float, dt: float | None = None, callback=None):
         """Step from the current time to exactly ``t_target``.
 
-        ``dt`` defaults to the scene's.  Rejected steps halve the step (down to the
-        scene's dt_min); after a success the step doubles back towards ``dt``.
+        Fixed steps (``dt`` or the scene's) unless the scene's time stepping is
+        adaptive.  A step whose Newton iteration fails is redone with half the step
+        (down to the scene's dt_min); after a success the step grows back.
         ``callback(sim, record)`` is called after every accepted step.
         """
-        nominal = float(dt or self.scene.time.dt)
-        dt_min = self.scene.time.dt_min
+        tcfg = self.scene.time
+        adaptive = tcfg.adaptive and dt is None
+        nominal = float(dt or (self._dt_next if adaptive else tcfg.dt))
+        dt_cap = float(tcfg.dt_max or (np.inf if adaptive else nominal))
         h = nominal
         eps = 1e-12 * max(1.0, abs(t_target))
         while self.t < t_target - eps:
-            h = min(h, nominal)
+            h = min(h, dt_cap)
             step = min(h, t_target - self.t)
             if t_target - self.t - step < 1e-6 * step:  # no sliver of a last step
                 step = t_target - self.t
             rejected, reason = 0, ""
             start = _time.perf_counter()
+            previous = self.u.x.array[self._psi_owned].copy()
             while True:
                 ok, its, reason = self.try_step(step)
+                if ok and adaptive:
+                    err = self._error_estimate(previous, step)
+                    if err > 4 * tcfg.tol and step > 2 * tcfg.dt_min:
+                        self._undo(previous_t=self.t - step)
+                        ok, reason = False, f"local error {err:.2g} > 4 tol"
                 if ok:
                     break
                 rejected += 1
                 step *= 0.5
-                if step < dt_min:
+                if step < tcfg.dt_min:
                     raise StepFailure(
-                        f"time step rejected at t = {self.t:.6g}: Newton failed ({reason}) "
-                        f"even with dt = {2 * step:.3g} (time.dt_min = {dt_min:.3g}); "
+                        f"time step rejected at t = {self.t:.6g}: {reason} "
+                        f"even with dt = {2 * step:.3g} (time.dt_min = {tcfg.dt_min:.3g}); "
                         f"{len(self.records)} records kept"
                     )
+            self._last_increment = (self.u.x.array[self._psi_owned] - previous, step)
             record = self._record(step, its, rejected, _time.perf_counter() - start)
             self.records.append(record)
             if callback is not None:
                 callback(self, record)
-            h = step * 2 if rejected else h
+            if adaptive:
+                err = self._last_err
+                factor = 2.0 if err == 0 else min(2.0, max(0.5, 0.9 * np.sqrt(tcfg.tol / err)))
+                if its > 6:
+                    factor = min(factor, 1.0)
+                h = max(tcfg.dt_min, min(step * factor, dt_cap))
+                self._dt_next = h
+            elif rejected:
+                h = step * 2
         if abs(self.t - t_target) <= eps:  # land exactly on the requested time
             self.t = float(t_target)
             self.records[-1].t = self.t
         return self.records[-1]
+
+    def _error_estimate(self, previous: np.ndarray, step: float) -> float:
+        """Backward Euler local error estimate from two successive increments."""
+        inc = self.u.x.array[self._psi_owned] - previous
+        if self._last_increment is None:
+            err = 0.0
+        else:
+            last, last_step = self._last_increment
+            err = 0.5 * np.max(np.abs(inc - (step / last_step) * last), initial=0.0)
+        self._last_err = self.comm.allreduce(float(err), op=MPI.MAX)
+        return self._last_err
+
+    def _undo(self, previous_t: float):
+        """Return to the state before the last accepted try_step."""
+        self.u.x.array[:] = self._saved
+        self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
+        self.t = previous_t
 
     def relax(self, tol: float = 1e-12, dt0: float = 0.1, growth: float = 2.0,
               dt_max: float = 1e8, max_steps: int = 200):
@@ -223,6 +277,24 @@ class Simulation:
         ps = np.concatenate(self.comm.allgather(vals))
         order = np.argsort(xs, kind="stable")
         return xs[order], ps[order]
+
+    def gather(self, field: str = "psi") -> tuple[np.ndarray, np.ndarray]:
+        """Coordinates (n, gdim) and values of every owned ψ (or μ) degree of freedom,
+        gathered on all ranks and sorted by (x, y) — independent of the partition."""
+        gdim = self.mesh.geometry.dim
+        if field == "psi":
+            owned_V, owned_W, space = self._psi_owned_V, self._psi_owned, self.V
+        else:
+            n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+            mu_map = np.asarray(self._mu_map)
+            owned_V, owned_W, space = np.flatnonzero(mu_map < n_owned), mu_map[mu_map < n_owned], self._mu_space
+        coords = space.tabulate_dof_coordinates()[owned_V, :gdim]
+        vals = self.u.x.array[owned_W]
+        coords = np.vstack(self.comm.allgather(coords))
+        vals = np.concatenate(self.comm.allgather(vals))
+        keys = np.round(coords / (1e-9 + self.scene.domain.h * 1e-6)).astype(np.int64)
+        order = np.lexsort(keys.T[::-1])
+        return coords[order], vals[order]
 
     def history(self) -> dict[str, np.ndarray]:
         keys = list(asdict(self.records[0]))

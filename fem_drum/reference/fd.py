@@ -83,6 +83,11 @@ def _check_dt(
     return dt
 
 
+def check_step(p: Params, dt: float, dx: float, dy: float | None = None) -> float:
+    """Return dt if explicit Euler is stable with it, else raise UnstableStepError."""
+    return _check_dt(p, dt, dx, dy, 1.0, False)
+
+
 def _drive(psi, p: Params, q):
     s = p.a * q + (p.b + p.cc * q) * psi
     if p.d:

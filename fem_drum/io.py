@@ -1,0 +1,86 @@
+"""Output: CSV tables and time series (rank 0 only), XDMF fields for ParaView."""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+
+def prepare_folder(folder: str | os.PathLike, comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
+    """Create the output folder (rank 0) and make every rank wait for it."""
+    path = Path(folder)
+    error = None
+    if comm.rank == 0:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            if not os.access(path, os.W_OK):
+                error = f"output folder {path} is not writable"
+        except OSError as exc:
+            error = f"cannot create output folder {path}: {exc}"
+    error = comm.bcast(error, root=0)
+    if error:
+        raise OSError(error)
+    return path
+
+
+def write_columns(path, columns: Mapping[str, Sequence], comm: MPI.Comm = MPI.COMM_WORLD):
+    """Write equal-length columns as CSV (rank 0); shorter columns are padded empty."""
+    if comm.rank != 0:
+        return
+    names = list(columns)
+    n = max(len(columns[k]) for k in names)
+    tmp = Path(str(path) + ".part")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        for i in range(n):
+            writer.writerow(
+                [_fmt(columns[k][i]) if i < len(columns[k]) else "" for k in names]
+            )
+    tmp.replace(path)  # never leave a half-written table under the final name
+
+
+def _fmt(value):
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return value
+
+
+class TimeSeriesWriter:
+    """Appends one row per accepted step to a CSV file (rank 0), flushed each row, so
+    a killed run keeps everything up to its last step."""
+
+    def __init__(self, path, comm: MPI.Comm = MPI.COMM_WORLD, append: bool = False):
+        self.comm, self.path, self._fh, self._writer, self._names = comm, Path(path), None, None, None
+        self._append = append
+
+    def write(self, record):
+        if self.comm.rank != 0:
+            return
+        row = asdict(record) if not isinstance(record, Mapping) else dict(record)
+        if self._fh is None:
+            exists = self._append and self.path.exists() and self.path.stat().st_size > 0
+            self._fh = open(self.path, "a" if exists else "w", newline="")
+            self._writer = csv.writer(self._fh)
+            self._names = list(row)
+            if not exists:
+                self._writer.writerow(self._names)
+        self._writer.writerow([_fmt(row[k]) for k in self._names])
+        self._fh.flush()
+
+    def close(self):
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,35 @@
+"""The demos run end to end in their short mode and write what they promise."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_demo(name, *args):
+    return subprocess.run(
+        [sys.executable, str(REPO / "demos" / name), *args],
+        capture_output=True, text=True, check=True, cwd=REPO,
+    )
+
+
+def test_radial_demo_short(tmp_path):
+    out = tmp_path / "radial"
+    proc = run_demo("radial_segregation.py", "--short", "--out", str(out))
+    for name in ("fig2_radial_evolution", "fig3_static_profiles"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+        assert (out / f"{name}.csv").stat().st_size > 1_000
+    with open(out / "agreement.csv") as fh:
+        rows = {r["quantity"]: float(r["value"]) for r in csv.DictReader(fh)}
+    # short mode: FD at Δx = 0.2 and FEM at h = 0.1 agree to O(h²) ~ 1e-3
+    assert rows["|FEM - FD| at t = 10"] < 5e-3
+    assert rows["|FEM steady - BVP| (a = 0.03)"] < 1e-4
+    with open(out / "timeseries.csv") as fh:
+        series = list(csv.DictReader(fh))
+    mass = np.array([float(r["mass"]) for r in series])
+    assert len(series) > 100 and np.ptp(mass) < 1e-12
+    assert "refused" in proc.stdout
