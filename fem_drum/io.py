@@ -84,3 +84,33 @@ class TimeSeriesWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class FieldWriter:
+    """ψ and μ as separate named P1 functions in one XDMF time series.
+
+    The file is closed after every write (and reopened in append mode for the next),
+    so the XML and the HDF5 data on disk are complete up to the last write even if the
+    run is killed: ParaView opens ``fields.xdmf`` at any moment.
+    """
+
+    def __init__(self, path, msh, comm: MPI.Comm = MPI.COMM_WORLD):
+        from dolfinx import fem, io
+
+        self._io = io
+        self.path, self.comm = Path(path), comm
+        self.space = fem.functionspace(msh, ("Lagrange", 1))
+        self.psi = fem.Function(self.space, name="psi")
+        self.mu = fem.Function(self.space, name="mu")
+        with io.XDMFFile(comm, self.path, "w") as xdmf:
+            xdmf.write_mesh(msh)
+        self.times: list[float] = []
+
+    def write(self, t: float, psi, mu):
+        """Write ψ and μ (any Lagrange degree; interpolated to P1) at time t."""
+        self.psi.interpolate(psi)
+        self.mu.interpolate(mu)
+        with self._io.XDMFFile(self.comm, self.path, "a") as xdmf:
+            xdmf.write_function(self.psi, t)
+            xdmf.write_function(self.mu, t)
+        self.times.append(float(t))
