@@ -1,5 +1,6 @@
 # fem-drum on Debian 13: the same package list as scripts/fenicsx-env.
 #   docker build -t fem-drum . && docker run --rm -v "$PWD/out:/opt/fem-drum/out" fem-drum
+# The default command runs the main demo (axial bands, Figs. 4-5) on 2 ranks.
 FROM debian:trixie
 
 COPY env/debian-packages.txt /tmp/debian-packages.txt
@@ -18,4 +19,4 @@ COPY . .
 RUN python3 -m pip install --no-deps --no-build-isolation --break-system-packages . \
  && fem-drum --version
 
-CMD ["python3", "demos/radial_segregation.py", "--short", "--out", "out/radial"]
+CMD ["mpirun", "-n", "2", "python3", "demos/axial_bands.py", "--out", "out/axial"]

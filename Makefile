@@ -26,11 +26,12 @@ test-mpi: env
 test-slow: env
 	$(ENV) $(PYTEST) -m slow tests; $(CHECK5)
 
+# the main demo: Fig. 4/5 scene to t = 2000 (band break-up), about 1 minute on 2 cores
 demo: env
-	$(ENV) $(PYTHON) demos/radial_segregation.py --short --out out/radial
+	$(ENV) mpirun -n $(NPROC) $(PYTHON) demos/axial_bands.py --out out/axial
 
-demos: env
-	$(ENV) $(PYTHON) demos/radial_segregation.py --out out/radial
+demos: demo
+	$(ENV) mpirun -n $(NPROC) $(PYTHON) demos/radial_segregation.py --out out/radial
 
 lint:
 	$(ENV) $(PYTHON) -m ruff check . || ruff check .

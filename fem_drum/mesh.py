@@ -3,10 +3,23 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
 from fem_drum.scene import Domain
+
+
+MESH_DIR = Path(__file__).resolve().parents[1] / "meshes"
+
+
+def resolve_mesh_file(name: str) -> Path:
+    """A mesh path as given, or else relative to the shipped ``meshes/`` folder."""
+    path = Path(name)
+    if not path.exists() and (MESH_DIR / name).exists():
+        return MESH_DIR / name
+    return path
 
 
 def build_mesh(domain: Domain, comm: MPI.Comm = MPI.COMM_WORLD) -> dmesh.Mesh:
@@ -18,7 +31,7 @@ def build_mesh(domain: Domain, comm: MPI.Comm = MPI.COMM_WORLD) -> dmesh.Mesh:
     if domain.mesh_file is not None:
         from fem_drum.io import read_mesh
 
-        return read_mesh(domain.mesh_file, comm)
+        return read_mesh(resolve_mesh_file(domain.mesh_file), comm, R=R, L=domain.L)
     nx, ny = domain.cells()
     cell = {"triangle": dmesh.CellType.triangle, "quadrilateral": dmesh.CellType.quadrilateral}[
         domain.cell

@@ -162,3 +162,49 @@ def test_fem_matches_fd_in_2d(comm):
     # the coarsest level has 8 cells across the drum: the observed order climbs towards
     # the asymptotic 2 from below (measured 1.38, 1.73)
     assert orders[-1] > 1.5 and orders[-1] > orders[0], (errors, orders)
+
+
+@pytest.mark.mpi
+def test_shipped_gmsh_mesh_runs_periodic(comm):
+    scene = Scene(domain=Domain(R=4.0, L=32.0, h=0.5, mesh_file="periodic_rectangle.msh"),
+                  model=Model(a=A, b=B), initial=Initial(seed=2), time=Time(dt=0.05))
+    sim = Simulation(scene, comm)
+    sim.advance(2.0)
+    c, v = sim.gather()
+    bottom, top = c[:, 1] < 1e-9, c[:, 1] > 32.0 - 1e-9
+    assert bottom.sum() == top.sum() > 10
+    np.testing.assert_allclose(c[bottom, 0], c[top, 0], atol=1e-9)  # sorted by (x, y)
+    assert np.max(np.abs(v[bottom] - v[top])) < 1e-12
+    hist = sim.history()
+    assert np.ptp(hist["mass"]) < 1e-12
+    # the shipped mesh is graded: finer at the walls than at the centre
+    x_bottom = c[bottom, 0]
+    gaps = np.diff(x_bottom)
+    assert gaps[0] < 0.6 * gaps[len(gaps) // 2]
+
+
+def test_bad_mesh_files_are_named(tmp_path):
+    import meshio
+
+    from fem_drum.io import MeshFileError
+
+    R, L = 4.0, 8.0
+    pts = np.array([[-R, 0, 0], [0, 0, 0], [R, 0, 0], [R, L, 0], [-R, L, 0]], dtype=float)
+    cells = [("triangle", np.array([[0, 1, 4], [1, 2, 3], [1, 3, 4]]))]
+    bad = tmp_path / "not_periodic.msh"
+    meshio.write(str(bad), meshio.Mesh(pts, cells), file_format="gmsh22", binary=False)
+    cases = [
+        (tmp_path / "missing.msh", "does not exist"),
+        (bad, "not periodic"),
+    ]
+    garbage = tmp_path / "garbage.msh"
+    garbage.write_text("this is not a mesh\n")
+    cases.append((garbage, "cannot be read"))
+    for path, message in cases:
+        scene = Scene(domain=Domain(R=R, L=L, h=1.0, mesh_file=str(path)))
+        with pytest.raises(MeshFileError, match=message) as info:
+            Simulation(scene, MPI.COMM_SELF)
+        assert str(path) in str(info.value)
+    wrong = Scene(domain=Domain(R=2.0, L=L, h=1.0, mesh_file=str(bad)))
+    with pytest.raises(MeshFileError, match="drum is"):
+        Simulation(wrong, MPI.COMM_SELF)

@@ -33,3 +33,18 @@ def test_radial_demo_short(tmp_path):
     mass = np.array([float(r["mass"]) for r in series])
     assert len(series) > 100 and np.ptp(mass) < 1e-12
     assert "refused" in proc.stdout
+
+
+def test_axial_demo_short(tmp_path):
+    out = tmp_path / "axial"
+    run_demo("axial_bands.py", "--short", "--out", str(out))
+    for name in ("fig4_frames", "fig5_axial_profiles"):
+        assert (out / f"{name}.png").stat().st_size > 5_000
+        assert (out / f"{name}.csv").stat().st_size > 1_000
+    assert (out / "fields.xdmf").exists() and (out / "fields.h5").stat().st_size > 10_000
+    with open(out / "fig5_axial_profiles.csv") as fh:
+        header = next(csv.reader(fh))
+    assert "psi_x0_t100" in header and "psi_x4_t150" in header
+    with open(out / "timeseries.csv") as fh:
+        t = np.array([float(r["t"]) for r in csv.DictReader(fh)])
+    assert t[0] == 0 and t[-1] == 150 and np.all(np.diff(t) > 0)
