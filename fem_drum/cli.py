@@ -1,9 +1,25 @@
-"""Command line: ``fem-drum`` or ``python3 -m fem_drum``."""
+"""Command line: ``fem-drum`` or ``python3 -m fem_drum`` (also under ``mpirun -n N``).
+
+    fem-drum run SCENE [-o OUT] [--set section.key=value ...] [--overwrite] [PETSc options]
+    fem-drum run --restart OUT [SCENE] [--set ...]
+    fem-drum show SCENE [--set ...]
+    fem-drum reference static --a 0.03 [--b 0.9 --R 4] [-o profile.csv]
+    fem-drum reference fd SCENE [-o OUT]
+    fem-drum info
+
+Exit codes: 0 success, 2 bad input (nothing written), 1 solver failure (the last
+good state is saved in the output folder's checkpoint).
+"""
+
+from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from fem_drum import __version__
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def _dist_version(name, module) -> str:
@@ -40,24 +56,218 @@ def _info() -> int:
         ]
         for name, value in rows:
             print(f"{name:12s} {value}")
-    return 0
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fem-drum",
         description="Segregation of granular mixtures in a rotating drum (Puri-Hayakawa model).",
+        epilog="Unrecognised -options are passed to PETSc (prefix fem_drum_, e.g. "
+               "-fem_drum_ksp_type gmres).",
     )
     parser.add_argument("--version", action="version", version=f"fem-drum {__version__}")
     sub = parser.add_subparsers(dest="command")
     sub.add_parser("info", help="print the versions of the FEniCSx stack in use")
+
+    run = sub.add_parser("run", help="run a scene file")
+    run.add_argument("scene", nargs="?", help="scene file (TOML); with --restart, optional")
+    run.add_argument("-o", "--out", help="output folder (default: the scene's output.folder)")
+    run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                     help="override a scene value (repeatable)")
+    run.add_argument("--restart", metavar="OUT", help="continue the run in OUT from its checkpoint")
+    run.add_argument("--overwrite", action="store_true", help="replace a run already in OUT")
+    run.add_argument("--progress", type=float, default=10.0, metavar="SECONDS",
+                     help="seconds between progress lines (default 10)")
+
+    show = sub.add_parser("show", help="print the resolved scene, its equation and size")
+    show.add_argument("scene")
+    show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+
+    ref = sub.add_parser("reference", help="the NumPy/SciPy reference solvers")
+    refsub = ref.add_subparsers(dest="which", required=True)
+    static = refsub.add_parser("static", help="static radial profile: BVP and a φ₁ + a² φ₂")
+    static.add_argument("--a", type=float, required=True)
+    static.add_argument("--b", type=float, default=0.9)
+    static.add_argument("--R", type=float, default=4.0)
+    static.add_argument("--points", type=int, default=401)
+    static.add_argument("-o", "--out", help="CSV file (default: print to stdout)")
+    fdp = refsub.add_parser("fd", help="explicit finite differences for a scene (1D or 2D)")
+    fdp.add_argument("scene")
+    fdp.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    fdp.add_argument("--dt", type=float, default=None, help="time step (default: 0.9 x limit)")
+    fdp.add_argument("-o", "--out", required=True, help="output CSV file")
     return parser
+
+
+def _petsc_cli(extra: list[str]) -> None:
+    """Put -key [value] pairs into the PETSc options database."""
+    from petsc4py import PETSc
+
+    opts = PETSc.Options()
+    i = 0
+    while i < len(extra):
+        key = extra[i]
+        if not key.startswith("-") or key == "-":
+            from fem_drum.scene import SceneError
+
+            raise SceneError(f"unrecognised argument {key!r} (PETSc options start with -)")
+        value = None
+        if i + 1 < len(extra) and not (extra[i + 1].startswith("-") and not _is_number(extra[i + 1])):
+            value = extra[i + 1]
+            i += 1
+        opts[key.lstrip("-")] = "" if value is None else value
+        i += 1
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _load(path, overrides):
+    from fem_drum.scene import Scene
+
+    return Scene.from_toml(path, overrides)
+
+
+def _cmd_show(args) -> int:
+    from mpi4py import MPI
+
+    from fem_drum.mesh import build_mesh
+    from fem_drum.model import Physics
+
+    scene = _load(args.scene, args.set)
+    work = scene.dimensionless()
+    physics = Physics.from_scene(work.model, work.domain.R)
+    msh = build_mesh(work.domain, MPI.COMM_WORLD)
+    import basix.ufl
+    from dolfinx import fem
+
+    el = basix.ufl.element("Lagrange", msh.basix_cell(), work.domain.degree)
+    V = fem.functionspace(msh, el)
+    n = V.dofmap.index_map.size_global
+    cells = msh.topology.index_map(msh.topology.dim).size_global
+    if MPI.COMM_WORLD.rank == 0:
+        print(scene.to_toml())
+        if scene.model.D is not None:
+            print("# dimensionless (eq. 20):\n" + work.to_toml())
+        print(f"equation: {physics.equation()}")
+        print(f"active terms: {', '.join(physics.terms())}")
+        d = work.domain
+        where = f"[-{d.R:g}, {d.R:g}]" + ("" if d.L is None else f" x [0, {d.L:g}) periodic in y")
+        kind = d.mesh_file or ("interval" if d.dim == 1 else f"{d.cell} {d.cells()}")
+        print(f"domain: {where}; mesh: {kind}, {cells} cells, h = {d.h:g}")
+        print(f"unknowns: {2 * n} (P{d.degree} x P{d.degree}: ψ and μ, {n} each"
+              + (", before the periodic identification)" if d.dim == 2 else ")"))
+        t = work.time
+        print(f"time: backward Euler to t = {t.t_end:g}, dt = {t.dt:g}"
+              + (f", adaptive (tol = {t.tol:g}, dt_max = {t.dt_max})" if t.adaptive else ""))
+        out = work.output
+        print(f"output: {out.folder}; fields at {list(out.times) or 'no times'}; "
+              f"time series {'on' if out.timeseries else 'off'}")
+    return EXIT_OK
+
+
+def _cmd_run(args) -> int:
+    from mpi4py import MPI
+
+    from fem_drum import runner
+    from fem_drum.scene import Scene
+
+    if args.restart and args.scene is None:
+        scene_path = Path(args.restart) / "scene.toml"
+        if not scene_path.exists():
+            raise runner.OutputFolderError(f"--restart {args.restart}: no scene.toml there")
+        scene = Scene.from_toml(scene_path, args.set)
+    elif args.scene is None:
+        raise runner.OutputFolderError("fem-drum run needs a SCENE file (or --restart OUT)")
+    else:
+        scene = _load(args.scene, args.set)
+    folder = args.restart or args.out or scene.output.folder
+    summary = runner.run(scene, folder, MPI.COMM_WORLD, restart=bool(args.restart),
+                         overwrite=args.overwrite, progress_every=args.progress)
+    return EXIT_OK if summary.status == "finished" else EXIT_FAILURE
+
+
+def _cmd_reference(args) -> int:
+    import numpy as np
+    from mpi4py import MPI
+
+    from fem_drum.io import write_columns
+    from fem_drum.reference import fd
+    from fem_drum.reference import static as st
+
+    if MPI.COMM_WORLD.rank != 0:
+        return EXIT_OK
+    if args.which == "static":
+        x = np.linspace(-args.R, args.R, args.points)
+        sol = st.solve_static(args.a, args.b, args.R)
+        cols = {"x": x, "bvp": sol(x)}
+        if args.b < 1:
+            cols["analytic"] = st.analytic(x, args.a, args.b, args.R)
+        if args.out:
+            write_columns(args.out, cols)
+            print(f"static profile (C = {sol.C:.10g}) written to {args.out}")
+        else:
+            print(",".join(cols))
+            for row in zip(*cols.values()):
+                print(",".join(f"{v:.12g}" for v in row))
+        return EXIT_OK
+    scene = _load(args.scene, args.set).dimensionless()
+    d, m = scene.domain, scene.model
+    p = fd.Params(d.R, m.a, m.b, m.c, m.d, m.e)
+    times = sorted(set(scene.output.times) | {scene.time.t_end})
+    if d.dim == 1:
+        (nx,) = d.cells()
+        x = fd.grid(d.R, nx)
+        psi0 = scene.initial.evaluate(x[None, :], d)
+        if args.dt is not None:
+            fd.check_step(p, args.dt, 2 * d.R / nx)
+        out = fd.simulate_1d(psi0, p, times, dt=args.dt)
+        cols = {"x": x, **{f"psi_t{t:g}": v for t, v in zip(times, out)}}
+    else:
+        nx, ny = d.cells()
+        x, y = fd.grid(d.R, nx, d.L, ny)
+        X, Y = np.meshgrid(x, y, indexing="ij")
+        psi0 = scene.initial.evaluate(np.vstack([X.ravel(), Y.ravel()]), d).reshape(X.shape)
+        if args.dt is not None:
+            fd.check_step(p, args.dt, 2 * d.R / nx, d.L / ny)
+        out = fd.simulate_2d(psi0, p, d.L, times, dt=args.dt)
+        cols = {"x": X.ravel(), "y": Y.ravel(), **{f"psi_t{t:g}": v.ravel() for t, v in zip(times, out)}}
+    write_columns(args.out, cols)
+    print(f"FD reference at t = {times} written to {args.out}")
+    return EXIT_OK
 
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command == "info":
-        return _info()
+    args, extra = parser.parse_known_args(argv)
+    from fem_drum.io import MeshFileError
+    from fem_drum.reference.fd import UnstableStepError
+    from fem_drum.scene import SceneError
+
+    try:
+        if extra:
+            if args.command not in ("run", "show"):
+                parser.error(f"unrecognised arguments: {' '.join(extra)}")
+            _petsc_cli(extra)
+        if args.command == "info":
+            return _info()
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "show":
+            return _cmd_show(args)
+        if args.command == "reference":
+            return _cmd_reference(args)
+    except (SceneError, MeshFileError, UnstableStepError) as exc:
+        from mpi4py import MPI
+
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"fem-drum: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     parser.print_help()
-    return 0
+    return EXIT_OK

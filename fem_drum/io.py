@@ -87,33 +87,168 @@ class TimeSeriesWriter:
 
 
 class FieldWriter:
-    """ψ and μ as separate named P1 functions in one XDMF time series.
+    """ψ and μ at chosen times in one XDMF time series (``fields.xdmf`` + ``.h5``).
 
-    The file is closed after every write (and reopened in append mode for the next),
-    so the XML and the HDF5 data on disk are complete up to the last write even if the
-    run is killed: ParaView opens ``fields.xdmf`` at any moment.
+    Every time step is one grid carrying both attributes, ψ and μ (P1 values at the
+    mesh vertices).  Vertices and cells are stored in a canonical order (sorted by
+    coordinates), independent of the number of ranks, so a run restarted on another
+    rank count appends to the same series.  Rank 0 writes; the HDF5 file is closed and
+    the XML replaced atomically after each write, so a killed run leaves a series that
+    ParaView opens up to its last write.
     """
 
-    def __init__(self, path, msh, comm: MPI.Comm = MPI.COMM_WORLD):
-        from dolfinx import fem, io
+    def __init__(self, path, msh, comm: MPI.Comm = MPI.COMM_WORLD, append: bool = False):
+        from dolfinx import fem
 
-        self._io = io
         self.path, self.comm = Path(path), comm
+        self.h5path = self.path.with_suffix(".h5")
         self.space = fem.functionspace(msh, ("Lagrange", 1))
-        self.psi = fem.Function(self.space, name="psi")
-        self.mu = fem.Function(self.space, name="mu")
-        with io.XDMFFile(comm, self.path, "w") as xdmf:
-            xdmf.write_mesh(msh)
+        self._out = fem.Function(self.space)
+        gdim = msh.geometry.dim
+        n_owned = self.space.dofmap.index_map.size_local
+        self._dof_coords = self.space.tabulate_dof_coordinates()[:n_owned, :gdim]
+        tdim = msh.topology.dim
+        n_cells = msh.topology.index_map(tdim).size_local
+        cell_dofs = self.space.dofmap.list[:n_cells]
+        all_coords = self.space.tabulate_dof_coordinates()[:, :gdim]
+        cell_coords = all_coords[cell_dofs]  # (cells, vertices per cell, gdim)
+        gathered = comm.gather((cell_coords, self._dof_coords), root=0)
         self.times: list[float] = []
+        self._cell_type = {1: "Polyline", 2: None}[tdim] if tdim == 1 else (
+            "Triangle" if cell_dofs.shape[1] == 3 else "Quadrilateral")
+        if comm.rank == 0:
+            cc = np.concatenate([g[0] for g in gathered])
+            nv = cc.shape[1]
+            pts = cc.reshape(-1, gdim)
+            self._scale = 1e-7 * max(1.0, float(np.max(np.abs(pts))))
+            keys = np.round(pts / self._scale).astype(np.int64)
+            uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+            self._keys = uniq
+            self.points = uniq * self._scale
+            self.cells = inverse.reshape(-1, nv)
+            if self._cell_type == "Quadrilateral":  # DOLFINx order -> XDMF (counter-clockwise)
+                self.cells = self.cells[:, [0, 1, 3, 2]]
+            self._index = [self._lookup(g[1]) for g in gathered]
+        if append and self.path.exists():
+            self._load_times()
+        else:
+            if comm.rank == 0:
+                import h5py
+
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                with h5py.File(self.h5path, "w") as h5:
+                    h5["Mesh/geometry"] = self.points
+                    h5["Mesh/topology"] = self.cells
+                self._write_xml()
+        comm.barrier()
+
+    def _lookup(self, coords):
+        keys = np.round(coords / self._scale).astype(np.int64)
+        # row-wise search in the sorted unique keys
+        view = np.ascontiguousarray(self._keys).view([("", np.int64)] * self._keys.shape[1]).ravel()
+        q = np.ascontiguousarray(keys).view([("", np.int64)] * keys.shape[1]).ravel()
+        idx = np.searchsorted(view, q)
+        if idx.size and (np.any(idx >= view.size) or np.any(view[np.minimum(idx, view.size - 1)] != q)):
+            raise RuntimeError("output vertices do not match the mesh cells")
+        return idx
+
+    def _gather_values(self, f) -> np.ndarray | None:
+        self._out.interpolate(f)
+        n_owned = self.space.dofmap.index_map.size_local
+        parts = self.comm.gather(self._out.x.array[:n_owned].copy(), root=0)
+        if self.comm.rank != 0:
+            return None
+        values = np.empty(self.points.shape[0])
+        for idx, vals in zip(self._index, parts):
+            values[idx] = vals
+        return values
 
     def write(self, t: float, psi, mu):
         """Write ψ and μ (any Lagrange degree; interpolated to P1) at time t."""
-        self.psi.interpolate(psi)
-        self.mu.interpolate(mu)
-        with self._io.XDMFFile(self.comm, self.path, "a") as xdmf:
-            xdmf.write_function(self.psi, t)
-            xdmf.write_function(self.mu, t)
-        self.times.append(float(t))
+        psi_v = self._gather_values(psi)
+        mu_v = self._gather_values(mu)
+        if self.comm.rank == 0:
+            import h5py
+
+            k = len(self.times)
+            with h5py.File(self.h5path, "a") as h5:
+                for name, vals in (("psi", psi_v), ("mu", mu_v)):
+                    key = f"Function/{name}/{k}"
+                    if key in h5:
+                        del h5[key]
+                    h5[key] = vals
+            self.times.append(float(t))
+            self._write_xml()
+        else:
+            self.times.append(float(t))
+        self.comm.barrier()
+
+    def truncate(self, t_max: float):
+        """Forget writes later than t_max (used when a run restarts from a checkpoint)."""
+        keep = [t for t in self.times if t <= t_max * (1 + 1e-12) + 1e-12]
+        if len(keep) != len(self.times) and self.comm.rank == 0:
+            import h5py
+
+            with h5py.File(self.h5path, "a") as h5:
+                for k in range(len(keep), len(self.times)):
+                    for name in ("psi", "mu"):
+                        if f"Function/{name}/{k}" in h5:
+                            del h5[f"Function/{name}/{k}"]
+        self.times = keep
+        if self.comm.rank == 0:
+            self._write_xml()
+        self.comm.barrier()
+
+    def _load_times(self):
+        times = None
+        if self.comm.rank == 0:
+            import xml.etree.ElementTree as ET
+
+            root = ET.parse(self.path).getroot()
+            times = [float(e.get("Value")) for e in root.iter("Time")]
+        self.times = self.comm.bcast(times, root=0)
+
+    def _write_xml(self):
+        h5 = self.h5path.name
+        npts, gdim = self.points.shape
+        ncells, nv = self.cells.shape
+        geom = "XY"
+        lines = ['<?xml version="1.0"?>', '<Xdmf Version="3.0">', "  <Domain>",
+                 '    <Grid Name="fields" GridType="Collection" CollectionType="Temporal">']
+        for k, t in enumerate(self.times):
+            lines += [f'      <Grid Name="t{k}" GridType="Uniform">',
+                      f'        <Time Value="{t!r}" />',
+                      f'        <Topology TopologyType="{self._cell_type}" NumberOfElements="{ncells}"'
+                      + (' NodesPerElement="2"' if self._cell_type == "Polyline" else "") + ">",
+                      f'          <DataItem Dimensions="{ncells} {nv}" NumberType="Int" '
+                      f'Format="HDF">{h5}:/Mesh/topology</DataItem>',
+                      "        </Topology>"]
+            if gdim == 1:
+                lines += ['        <Geometry GeometryType="XYZ">',
+                          f'          <DataItem Dimensions="{npts} 3" Format="HDF">'
+                          f'{h5}:/Mesh/geometry3</DataItem>',
+                          "        </Geometry>"]
+            else:
+                lines += [f'        <Geometry GeometryType="{geom}">',
+                          f'          <DataItem Dimensions="{npts} {gdim}" Format="HDF">'
+                          f'{h5}:/Mesh/geometry</DataItem>',
+                          "        </Geometry>"]
+            for name in ("psi", "mu"):
+                lines += [f'        <Attribute Name="{name}" AttributeType="Scalar" Center="Node">',
+                          f'          <DataItem Dimensions="{npts} 1" Format="HDF">'
+                          f'{h5}:/Function/{name}/{k}</DataItem>',
+                          "        </Attribute>"]
+            lines.append("      </Grid>")
+        lines += ["    </Grid>", "  </Domain>", "</Xdmf>", ""]
+        if gdim == 1:  # intervals are stored with three coordinates (x, 0, 0)
+            import h5py
+
+            with h5py.File(self.h5path, "a") as f:
+                if "Mesh/geometry3" not in f:
+                    f["Mesh/geometry3"] = np.column_stack([self.points[:, 0], np.zeros((npts, 2))])
+        tmp = Path(str(self.path) + ".part")
+        tmp.write_text("\n".join(lines))
+        tmp.replace(self.path)
 
 
 class MeshFileError(ValueError):
@@ -181,3 +316,102 @@ def _check_drum_mesh(path, points, R, L):
         return (f"mesh file {path} is not periodic in y: the nodes on y = {lo[1]:g} and "
                 f"y = {hi[1]:g} do not match (mesh it with gmsh 'Periodic Curve')")
     return None
+
+
+# ---------------------------------------------------------------- checkpoints
+CHECKPOINT = "checkpoint.bp"
+
+
+def write_checkpoint(folder, sim, extra: dict | None = None):
+    """Write (ψ, μ, ψ one step ago, controller state) with adios4dolfinx.
+
+    The new checkpoint is written beside the current one and swapped in only when
+    complete (its ``state.json`` is written last), so a run killed at any moment
+    leaves at least one complete checkpoint once the first has been written.
+    """
+    import json
+    import shutil
+
+    import adios4dolfinx
+
+    comm = sim.comm
+    folder = Path(folder)
+    new, cur, old = folder / "checkpoint.new.bp", folder / CHECKPOINT, folder / "checkpoint.old.bp"
+    if comm.rank == 0 and new.exists():
+        shutil.rmtree(new)
+    comm.barrier()
+    adios4dolfinx.write_mesh(new, sim.mesh)
+    for f in (sim.psi, sim.mu, sim.previous_psi()):
+        adios4dolfinx.write_function(new, f, time=0.0, name=f.name)
+    comm.barrier()
+    if comm.rank == 0:
+        state = {**sim.controller_state(), **(extra or {}), "ranks": comm.size}
+        tmp = new / "state.json.part"
+        tmp.write_text(json.dumps(state, indent=1))
+        tmp.replace(new / "state.json")
+        if cur.exists():
+            if old.exists():
+                shutil.rmtree(old)
+            cur.replace(old)
+        new.replace(cur)
+        if old.exists():
+            shutil.rmtree(old)
+    comm.barrier()
+
+
+def find_checkpoint(folder) -> Path | None:
+    """The most recent complete checkpoint in folder (None if there is none)."""
+    import json
+
+    best, best_t = None, -np.inf
+    for name in (CHECKPOINT, "checkpoint.old.bp", "checkpoint.new.bp"):
+        path = Path(folder) / name
+        try:
+            t = json.loads((path / "state.json").read_text())["t"]
+        except (OSError, ValueError, KeyError):
+            continue
+        if t > best_t:
+            best, best_t = path, t
+    return best
+
+
+def read_checkpoint(path, comm: MPI.Comm = MPI.COMM_WORLD):
+    """(mesh, state, reader) of a checkpoint; ``reader(sim)`` loads its fields into sim."""
+    import json
+
+    import adios4dolfinx
+    from dolfinx import fem
+
+    state = json.loads((Path(path) / "state.json").read_text())
+    msh = adios4dolfinx.read_mesh(path, comm)
+
+    def reader(sim):
+        fields = {}
+        for name, space in (("psi", sim.V), ("mu", sim._mu_space), ("psi_prev", sim.V)):
+            f = fem.Function(space, name=name)
+            adios4dolfinx.read_function(path, f, time=0.0, name=name)
+            fields[name] = f
+        sim.restore(fields["psi"], fields["mu"], fields["psi_prev"], state)
+
+    return msh, state, reader
+
+
+def truncate_timeseries(path, t_max: float, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Keep the header and the complete rows with t ≤ t_max (rank 0)."""
+    if comm.rank != 0 or not Path(path).exists():
+        return
+    lines = Path(path).read_text().splitlines(keepends=True)
+    keep = lines[:1]
+    for line in lines[1:]:
+        if not line.endswith("\n"):
+            break  # a row cut off by a kill
+        try:
+            t = float(line.split(",", 1)[0])
+        except ValueError:
+            break
+        if t > t_max * (1 + 1e-12) + 1e-12:
+            break
+        keep.append(line)
+    tmp = Path(str(path) + ".part")
+    tmp.write_text("".join(keep))
+    tmp.replace(path)

@@ -54,6 +54,27 @@ class Physics:
                 names.append(name)
         return names
 
+    def equation(self) -> str:
+        """The equation solved, with only the active terms (for `fem-drum show`)."""
+        q = f"q = {self.R**2:g} − x²"
+        s = []
+        if self.a:
+            s.append(f"{self.a:g} q")
+        lin = " + ".join(t for t in (f"{self.b:g}" if self.b else "",
+                                     f"{self.c:g} q" if self.c else "") if t)
+        if lin:
+            s.append(f"({lin}) ψ" if "+" in lin or "q" in lin else f"{lin} ψ")
+        if self.d:
+            s.append(f"{self.d:g} q ψ²")
+        if self.e:
+            s.append(f"{self.e:g} q ψ³")
+        drive = " − ".join(s)
+        mu = "artanh ψ" + (f" − {drive}" if drive else "") + " − ∇²ψ"
+        text = f"∂ψ/∂t = ∇·[(1 − ψ²) ∇μ],  μ = {mu}"
+        if any(getattr(self, n) for n in ("a", "c", "d", "e")):
+            text += f",  {q}"
+        return text
+
     def drive(self, psi, x):
         """s(ψ, x) = a q + (b + c q) ψ + d q ψ² + e q ψ³, zero terms omitted."""
         q = self.q(x)

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+import tomllib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +35,15 @@ def _finite(name: str, value, allowed: str = "must be a finite number"):
         _fail(name, value, allowed)
 
 
+def _whole(name: str, value, length: float, label: str, h: float | None = None):
+    """length / h must be a whole number (structured meshes)."""
+    h = value if h is None else h
+    n = length / h
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        _fail(name, value, f"{label} = {length:g} must be a whole multiple of h = {h:g} "
+                           f"(or give the cell counts nx/ny)")
+
+
 def _positive(name: str, value):
     _finite(name, value, "must be a finite number > 0")
     if value <= 0:
@@ -42,23 +53,41 @@ def _positive(name: str, value):
 @dataclass(frozen=True)
 class Domain:
     """The drum: radial half-width ``R``; axial length ``L`` (``None``: the 1D radial
-    problem on [−R, R]); mesh size ``h``; Lagrange degree of ψ and μ."""
+    problem on [−R, R]); mesh size ``h`` — or the cell counts ``nx`` (across) and
+    ``ny`` (along) — ; Lagrange degree of ψ and μ.  A structured mesh needs 2R and L
+    to be whole multiples of h."""
 
     R: float = 4.0
     L: float | None = None
-    h: float = 0.1
+    h: float | None = None
     degree: int = 1
     cell: str = "triangle"  # 2D only: "triangle" or "quadrilateral"
     mesh_file: str | None = None  # 2D only: a meshio-readable periodic rectangle
+    nx: int | None = None
+    ny: int | None = None
 
     def __post_init__(self):
         _positive("domain.R", self.R)
         if self.L is not None:
             _positive("domain.L", self.L)
+        for name in ("nx", "ny"):
+            n = getattr(self, name)
+            if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 2):
+                _fail(f"domain.{name}", n, "must be an integer >= 2")
+        if self.ny is not None and self.L is None:
+            _fail("domain.ny", self.ny, "needs an axial length L (2D scenes only)")
+        if self.h is None:
+            h = 2 * self.R / self.nx if self.nx else 0.1
+            object.__setattr__(self, "h", h)
         _positive("domain.h", self.h)
         if self.h > self.R:
             _fail("domain.h", self.h, f"must be at most R = {self.R} (at least 2 cells across)")
-        if self.degree not in (1, 2):
+        if self.mesh_file is None:
+            if self.nx is None:
+                _whole("domain.h", self.h, 2 * self.R, "2R")
+            if self.L is not None and self.ny is None:
+                _whole("domain.L", self.L, self.L, "L", h=self.h)
+        if isinstance(self.degree, bool) or self.degree not in (1, 2) or not isinstance(self.degree, int):
             _fail("domain.degree", self.degree, "must be 1 (P1) or 2 (P2)")
         if self.cell not in ("triangle", "quadrilateral"):
             _fail("domain.cell", self.cell, 'must be "triangle" or "quadrilateral"')
@@ -70,11 +99,11 @@ class Domain:
         return 1 if self.L is None else 2
 
     def cells(self) -> tuple[int, ...]:
-        """Number of cells per direction for a structured mesh of size ≈ h."""
-        nx = max(2, round(2 * self.R / self.h))
+        """Number of cells per direction of the structured mesh."""
+        nx = self.nx or max(2, round(2 * self.R / self.h))
         if self.L is None:
             return (nx,)
-        return (nx, max(2, round(self.L / self.h)))
+        return (nx, self.ny or max(2, round(self.L / self.h)))
 
 
 @dataclass(frozen=True)
@@ -85,6 +114,8 @@ class Model:
     ``c`` defaults to ``a`` (the paper's simplified model, eq. 21); ``d`` and ``e`` are
     the general-model terms, absent unless non-zero.  ``formulation`` selects the
     artanh (chemical-potential) form or the equivalent log-free form of eq. (13).
+    Dimensional scenes give the diffusion constant ``D`` and interface constant ``K``
+    (both or neither); :meth:`Scene.dimensionless` then applies the rescaling (20).
     """
 
     a: float = 0.03
@@ -93,8 +124,16 @@ class Model:
     d: float = 0.0
     e: float = 0.0
     formulation: str = "artanh"
+    D: float | None = None
+    K: float | None = None
 
     def __post_init__(self):
+        if (self.D is None) != (self.K is None):
+            _fail("model.D" if self.D is None else "model.K", None,
+                  "D and K go together: give both (dimensional scene) or neither")
+        if self.D is not None:
+            _positive("model.D", self.D)
+            _positive("model.K", self.K)
         _finite("model.a", self.a)
         if self.a < 0:
             _fail("model.a", self.a, "must be >= 0 (a is proportional to the rotation rate)")
@@ -248,16 +287,56 @@ class Time:
 
 
 @dataclass(frozen=True)
+class Solver:
+    """Newton and PETSc settings.  ``petsc`` options get the prefix ``fem_drum_``
+    (default: direct LU with MUMPS); see :mod:`fem_drum.solver`."""
+
+    petsc: dict = field(default_factory=dict, compare=False)
+    stol: float = 1e-10
+    atol: float = 1e-12
+    max_it: int = 25
+    tau: float = 0.99
+
+    def __post_init__(self):
+        if not isinstance(self.petsc, dict):
+            _fail("solver.petsc", self.petsc, "must be a table of PETSc options")
+        for key, value in self.petsc.items():
+            if not isinstance(value, (str, int, float, bool)):
+                _fail(f"solver.petsc.{key}", value, "must be a string, number or boolean")
+        _positive("solver.stol", self.stol)
+        _positive("solver.atol", self.atol)
+        if isinstance(self.max_it, bool) or not isinstance(self.max_it, int) or self.max_it < 1:
+            _fail("solver.max_it", self.max_it, "must be an integer >= 1")
+        _finite("solver.tau", self.tau)
+        if not 0 < self.tau < 1:
+            _fail("solver.tau", self.tau, "must lie in (0, 1)")
+
+    def newton(self) -> dict:
+        return {"stol": self.stol, "atol": self.atol, "max_it": self.max_it, "tau": self.tau}
+
+
+@dataclass(frozen=True)
 class Output:
-    """Where and when to write: ``folder``, output ``times`` (simulation times)."""
+    """What to write into ``folder``: ψ and μ fields (XDMF) at ``times``; the time
+    series (one CSV row per step); checkpoints every ``checkpoint_wall`` seconds of
+    wall time and at every output time (and every ``checkpoint_every`` time units)."""
 
     folder: str = "out"
     times: tuple[float, ...] = ()
     fields: bool = True
+    timeseries: bool = True
+    checkpoint_wall: float = 300.0
+    checkpoint_every: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.folder, str) or not self.folder:
             _fail("output.folder", self.folder, "must be a non-empty path")
+        for name in ("fields", "timeseries"):
+            if not isinstance(getattr(self, name), bool):
+                _fail(f"output.{name}", getattr(self, name), "must be true or false")
+        _positive("output.checkpoint_wall", self.checkpoint_wall)
+        if self.checkpoint_every is not None:
+            _positive("output.checkpoint_every", self.checkpoint_every)
         times = tuple(self.times)
         for t in times:
             _finite("output.times", t, "must be finite numbers >= 0")
@@ -273,15 +352,10 @@ class Scene:
     initial: Initial = field(default_factory=Initial)
     time: Time = field(default_factory=Time)
     output: Output = field(default_factory=Output)
+    solver: Solver = field(default_factory=Solver)
 
     def __post_init__(self):
-        for name, cls in (
-            ("domain", Domain),
-            ("model", Model),
-            ("initial", Initial),
-            ("time", Time),
-            ("output", Output),
-        ):
+        for name, cls in SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 _fail(name, getattr(self, name), f"must be a {cls.__name__}")
         for t in self.output.times:
@@ -292,12 +366,15 @@ class Scene:
     def from_dict(cls, data: dict) -> Scene:
         """Build from nested dicts (as read from TOML); unknown keys are errors."""
         parts = {}
-        sections = {"domain": Domain, "model": Model, "initial": Initial, "time": Time,
-                    "output": Output}
+        sections = SECTIONS
+        if not isinstance(data, dict):
+            raise SceneError("a scene is a table of sections")
         for key in data:
             if key not in sections:
                 raise SceneError(f"unknown scene section [{key}]; known: {', '.join(sections)}")
         for key, sub in sections.items():
+            if not isinstance(data.get(key, {}), dict):
+                raise SceneError(f"scene section [{key}] must be a table")
             values = dict(data.get(key, {}))
             known = {f.name for f in dataclasses.fields(sub)} - {"function"}
             unknown = set(values) - known
@@ -306,11 +383,17 @@ class Scene:
                     f"unknown key(s) {sorted(unknown)} in [{key}]; known: {sorted(known)}"
                 )
             if "times" in values:
+                if not isinstance(values["times"], (list, tuple)):
+                    raise SceneError(f"scene.{key}.times must be a list of times")
                 values["times"] = tuple(values["times"])
-            parts[key] = sub(**values)
+            try:
+                parts[key] = sub(**values)
+            except TypeError as exc:
+                raise SceneError(f"scene section [{key}]: {exc}") from None
         return cls(**parts)
 
     def to_dict(self) -> dict:
+        """Nested dicts of the set values (None and callables are left out)."""
         out = {}
         for f in dataclasses.fields(self):
             section = getattr(self, f.name)
@@ -322,3 +405,100 @@ class Scene:
                 values[g.name] = list(v) if isinstance(v, tuple) else v
             out[f.name] = values
         return out
+
+    @classmethod
+    def from_toml(cls, path, overrides: Sequence[str] = ()) -> Scene:
+        """Read a scene file; ``overrides`` are ``section.key=value`` strings (TOML values)."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise SceneError(f"scene file {path} cannot be read: {exc.strerror}") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"scene file {path} is not valid TOML: {exc}") from None
+        for item in overrides:
+            apply_override(data, item)
+        return cls.from_dict(data)
+
+    def to_toml(self) -> str:
+        lines = []
+        for section, values in self.to_dict().items():
+            tables = {k: v for k, v in values.items() if isinstance(v, dict) and v}
+            values = {k: v for k, v in values.items() if not isinstance(v, dict) or v}
+            lines.append(f"[{section}]")
+            for k, v in values.items():
+                if k not in tables:
+                    lines.append(f"{k} = {_toml_value(v)}")
+            for k, table in tables.items():
+                lines.append(f"[{section}.{k}]")
+                lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in table.items())
+            lines.append("")
+        return "\n".join(lines)
+
+    def dimensionless(self) -> Scene:
+        """The scene in the paper's units (D = K = 1) — the identity unless the model
+        gives D and K, in which case lengths scale by (K/D)^½, times by K/D²,
+        a, c, d, e by D²/K and b by D (eq. 20)."""
+        m = self.model
+        if m.D is None:
+            return self
+        ell, tau, rate = math.sqrt(m.K / m.D), m.K / m.D**2, m.D**2 / m.K
+        dom = self.domain
+        domain = dataclasses.replace(
+            dom, R=dom.R / ell, L=None if dom.L is None else dom.L / ell, h=dom.h / ell
+        )
+        model = dataclasses.replace(
+            m, a=m.a / rate, b=m.b / m.D, c=None if m.c is None else m.c / rate,
+            d=m.d / rate, e=m.e / rate, D=None, K=None,
+        )
+        tm = self.time
+        time = dataclasses.replace(
+            tm, dt=tm.dt / tau, t_end=tm.t_end / tau, dt_min=tm.dt_min / tau,
+            dt_max=None if tm.dt_max is None else tm.dt_max / tau,
+        )
+        out = self.output
+        output = dataclasses.replace(
+            out, times=tuple(t / tau for t in out.times),
+            checkpoint_every=None if out.checkpoint_every is None else out.checkpoint_every / tau,
+        )
+        initial = self.initial
+        if initial.noise_dx is not None:
+            initial = dataclasses.replace(initial, noise_dx=initial.noise_dx / ell)
+        return dataclasses.replace(self, domain=domain, model=model, time=time,
+                                   output=output, initial=initial)
+
+
+SECTIONS = {"domain": Domain, "model": Model, "initial": Initial, "time": Time,
+            "output": Output, "solver": Solver}
+
+
+def apply_override(data: dict, item: str):
+    """Set ``section.key=value`` (value parsed as TOML, else taken as a string)."""
+    if "=" not in item or "." not in item.split("=", 1)[0]:
+        raise SceneError(f"--set {item!r}: expected section.key=value")
+    dotted, raw = item.split("=", 1)
+    *path, key = dotted.strip().split(".")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    node = data
+    for part in path:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise SceneError(f"--set {item!r}: {part} is not a section")
+    node[key] = value
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")

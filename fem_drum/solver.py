@@ -127,14 +127,23 @@ class NewtonSolver:
         self.bounded = np.asarray(bounded, dtype=np.int64)
         self.use_bounds = comm.allreduce(self.bounded.size, op=MPI.SUM) > 0
         self.stol, self.atol, self.max_it, self.tau = stol, atol, max_it, tau
+        # precedence: options already in the PETSc database (command line,
+        # PETSC_OPTIONS) > the scene's [solver.petsc] > fem-drum's defaults; the
+        # scene's and the defaults are removed again once the KSP has read them
         opts = PETSc.Options()
+        temporary = []
         for key, value in {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}.items():
-            if petsc_options and key in petsc_options or not opts.hasName(PREFIX + key):
+            key = key.lstrip("-")
+            if not opts.hasName(PREFIX + key):
                 opts[PREFIX + key] = value
+                temporary.append(PREFIX + key)
         self.ksp = PETSc.KSP().create(comm)
         self.ksp.setOptionsPrefix(PREFIX)
         self.ksp.setOperators(assembler.A)
         self.ksp.setFromOptions()
+        self.ksp.getPC().setFromOptions()
+        for key in temporary:
+            opts.delValue(key)
 
     def step_length(self, psi: np.ndarray, delta: np.ndarray) -> float:
         """Largest α ≤ 1 keeping ψ − α δ within τ of the way to ±1 (all ranks)."""

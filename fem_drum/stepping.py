@@ -39,6 +39,7 @@ class StepRecord:
     newton_its: int
     rejected: int
     wall: float
+    err: float = 0.0  # local error estimate of the step (adaptive stepping)
 
 
 class Simulation:
@@ -50,10 +51,15 @@ class Simulation:
         comm: MPI.Comm = MPI.COMM_WORLD,
         petsc_options: dict | None = None,
         newton: dict | None = None,
+        mesh=None,
     ):
         self.scene, self.comm = scene, comm
         dom = scene.domain
-        self.mesh = build_mesh(dom, comm)
+        self.mesh = build_mesh(dom, comm) if mesh is None else mesh
+        if petsc_options is None:
+            petsc_options = dict(scene.solver.petsc)
+        if newton is None:
+            newton = scene.solver.newton()
         self.physics = Physics.from_scene(scene.model, dom.R)
         el = basix.ufl.element("Lagrange", self.mesh.basix_cell(), dom.degree)
         W = fem.functionspace(self.mesh, basix.ufl.mixed_element([el, el]))
@@ -150,9 +156,16 @@ class Simulation:
         hi = self.comm.allreduce(float(vals.max(initial=-np.inf)), op=MPI.MAX)
         return lo, hi
 
-    def _record(self, dt, its, rejected, wall) -> StepRecord:
+    def _record(self, dt, its, rejected, wall, energy=None) -> StepRecord:
         lo, hi = self.psi_range()
-        return StepRecord(self.t, dt, self.mass(), self.energy(), lo, hi, its, rejected, wall)
+        energy = self.energy() if energy is None else energy
+        return StepRecord(self.t, dt, self.mass(), energy, lo, hi, its, rejected, wall)
+
+    def _energy_slack(self) -> float:
+        """Energy changes below |Ω| (1 + max|μ|) stol are below what Newton resolves."""
+        mu = self.u.x.array[self._mu_map]
+        mu_max = self.comm.allreduce(float(np.max(np.abs(mu), initial=0.0)), op=MPI.MAX)
+        return self.volume * (1.0 + mu_max) * self.solver.stol
 
     # ------------------------------------------------------------------ steps
     def try_step(self, dt: float) -> tuple[bool, int, str]:
@@ -178,20 +191,27 @@ class Simulation:
         """
         tcfg = self.scene.time
         adaptive = tcfg.adaptive and dt is None
-        nominal = float(dt or (self._dt_next if adaptive else tcfg.dt))
-        dt_cap = float(tcfg.dt_max or (np.inf if adaptive else nominal))
-        h = nominal
+        nominal = float(dt or tcfg.dt)
+        dt_cap = float(tcfg.dt_max or np.inf) if adaptive else nominal
+        h = self._dt_next if dt is None else nominal
         eps = 1e-12 * max(1.0, abs(t_target))
         while self.t < t_target - eps:
             h = min(h, dt_cap)
             step = min(h, t_target - self.t)
             if t_target - self.t - step < 1e-6 * step:  # no sliver of a last step
                 step = t_target - self.t
+            clipped = step < h
             rejected, reason = 0, ""
             start = _time.perf_counter()
             previous = self.u.x.array[self._psi_owned].copy()
             while True:
                 ok, its, reason = self.try_step(step)
+                if ok:  # the energy law as a guard: F may not rise beyond the solver's noise
+                    energy = self.energy()
+                    rise = energy - self.records[-1].energy
+                    if rise > self._energy_slack():
+                        self._undo(previous_t=self.t - step)
+                        ok, reason = False, f"free energy rose by {rise:.2g}"
                 if ok and adaptive:
                     err = self._error_estimate(previous, step)
                     if err > 4 * tcfg.tol and step > 2 * tcfg.dt_min:
@@ -208,7 +228,8 @@ class Simulation:
                         f"{len(self.records)} records kept"
                     )
             self._last_increment = (self.u.x.array[self._psi_owned] - previous, step)
-            record = self._record(step, its, rejected, _time.perf_counter() - start)
+            record = self._record(step, its, rejected, _time.perf_counter() - start, energy)
+            record.err = self._last_err if adaptive else 0.0
             self.records.append(record)
             if callback is not None:
                 callback(self, record)
@@ -217,14 +238,54 @@ class Simulation:
                 factor = 2.0 if err == 0 else min(2.0, max(0.5, 0.9 * np.sqrt(tcfg.tol / err)))
                 if its > 6:
                     factor = min(factor, 1.0)
-                h = max(tcfg.dt_min, min(step * factor, dt_cap))
-                self._dt_next = h
+                grown = max(tcfg.dt_min, min(step * factor, dt_cap))
+                # a step shortened to land on t_target says nothing about the next one
+                h = max(grown, h) if clipped and not rejected else grown
             elif rejected:
-                h = step * 2
+                h = min(step * 2, nominal)
+            if dt is None:
+                self._dt_next = h
         if abs(self.t - t_target) <= eps:  # land exactly on the requested time
             self.t = float(t_target)
             self.records[-1].t = self.t
         return self.records[-1]
+
+    # ------------------------------------------------------------ checkpoints
+    def controller_state(self) -> dict:
+        """Everything besides (ψ, μ) that the future of the run depends on."""
+        last_step = self._last_increment[1] if self._last_increment is not None else None
+        return {"t": self.t, "dt_next": self._dt_next, "last_err": self._last_err,
+                "last_step": last_step, "steps": len(self.records) - 1}
+
+    def previous_psi(self) -> fem.Function:
+        """ψ one accepted step ago (ψ itself before the first step)."""
+        out = self.psi
+        if self._last_increment is not None:
+            inc = np.zeros(out.x.array.size)
+            inc[self._psi_owned_V] = self._last_increment[0]
+            out.x.array[:] -= inc
+            out.x.scatter_forward()
+        out.name = "psi_prev"
+        return out
+
+    def restore(self, psi: fem.Function, mu: fem.Function, psi_prev: fem.Function, state: dict):
+        """Continue from a checkpoint: fields on this simulation's spaces plus the
+        controller state of :meth:`controller_state`."""
+        self.u.x.array[self._psi_map] = psi.x.array
+        self.u.x.array[self._mu_map] = mu.x.array
+        self.u.x.scatter_forward()
+        if self.mpc is not None:
+            self.mpc.backsubstitution(self.u)
+        self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
+        self.t = float(state["t"])
+        self._dt_next = float(state["dt_next"])
+        self._last_err = float(state["last_err"])
+        if state.get("last_step"):
+            inc = self.u.x.array[self._psi_owned] - psi_prev.x.array[self._psi_owned_V]
+            self._last_increment = (inc, float(state["last_step"]))
+        else:
+            self._last_increment = None
+        self.records = [self._record(0.0, 0, 0, 0.0)]
 
     def _error_estimate(self, previous: np.ndarray, step: float) -> float:
         """Backward Euler local error estimate from two successive increments."""

@@ -112,22 +112,21 @@ def test_xdmf_matches_memory(comm, shared_tmp):
     _, mu = sim.gather("mu")
     comm.barrier()
     if comm.rank == 0:
-        # meshio reads the mesh and the last temporal collection (μ) ...
         with meshio.xdmf.TimeSeriesReader(str(shared_tmp / "fields.xdmf")) as reader:
-            points, _ = reader.read_points_cells()
-            assert reader.num_steps == 2
+            points, cells = reader.read_points_cells()
+            assert reader.num_steps == 2 and cells[0].type == "triangle"
             t, data, _ = reader.read_data(1)
         assert t == pytest.approx(0.5)
         key = np.round(points[:, :2], 9)
         order = np.lexsort((key[:, 1], key[:, 0]))
         assert np.max(np.abs(points[order, :2] - coords)) < 1e-12
+        np.testing.assert_allclose(data["psi"].ravel()[order], psi, atol=1e-14)
         np.testing.assert_allclose(data["mu"].ravel()[order], mu, atol=1e-14)
-        # ... and h5py the ψ values, stored per time under Function/psi
         with h5py.File(shared_tmp / "fields.h5", "r") as f:
             assert set(f["Function"].keys()) == {"psi", "mu"}
-            assert set(f["Function/psi"].keys()) == {"0", "0_5"}
-            stored = np.asarray(f["Function/psi/0_5"]).ravel()
-            geometry = np.asarray(f["Mesh/mesh/geometry"])
+            assert set(f["Function/psi"].keys()) == {"0", "1"}
+            stored = np.asarray(f["Function/psi/1"]).ravel()
+            geometry = np.asarray(f["Mesh/geometry"])
         np.testing.assert_allclose(geometry[:, :2], points[:, :2], atol=1e-14)
         np.testing.assert_allclose(stored[order], psi, atol=1e-14)
 
