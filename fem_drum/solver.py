@@ -132,7 +132,11 @@ class NewtonSolver:
         # scene's and the defaults are removed again once the KSP has read them
         opts = PETSc.Options()
         temporary = []
-        for key, value in {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}.items():
+        scene_opts = {k.lstrip("-"): v for k, v in (petsc_options or {}).items()}
+        chosen = set(scene_opts) | {k for k in ("ksp_type", "pc_type") if opts.hasName(PREFIX + k)}
+        # the MUMPS default only applies when nobody chose a solver
+        defaults = {} if chosen & {"ksp_type", "pc_type"} else DEFAULT_PETSC_OPTIONS
+        for key, value in {**defaults, **scene_opts}.items():
             key = key.lstrip("-")
             if not opts.hasName(PREFIX + key):
                 opts[PREFIX + key] = value

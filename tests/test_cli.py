@@ -1,0 +1,241 @@
+"""The fem-drum command line: scenes, bad input, checkpoints and restart.
+
+These tests start their own processes (some under mpirun), so they run in the
+serial suite only."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+SMALL_2D = """
+[domain]
+R = 4.0
+L = 16.0
+h = 0.5
+
+[model]
+a = 0.03
+b = 0.9
+
+[initial]
+seed = 5
+
+[time]
+dt = 0.05
+t_end = {t_end}
+adaptive = true
+tol = 1e-3
+dt_max = 5.0
+
+[output]
+times = {times}
+checkpoint_wall = 0.2
+"""
+
+
+def fem_drum(*args, ranks=None, check=False, **kw):
+    cmd = [sys.executable, "-m", "fem_drum", *map(str, args)]
+    if ranks:
+        cmd = ["mpirun", "-n", str(ranks), *cmd]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, check=check, **kw)
+
+
+def write_scene(path, text):
+    path.write_text(text)
+    return path
+
+
+def read_series(folder):
+    with open(Path(folder) / "timeseries.csv") as fh:
+        return [dict(r) for r in csv.DictReader(fh)]
+
+
+def final_field(folder):
+    """(sorted coordinates, ψ) of the checkpoint in folder, read on one rank."""
+    import adios4dolfinx
+    from dolfinx import fem
+    from mpi4py import MPI
+
+    path = Path(folder) / "checkpoint.bp"
+    msh = adios4dolfinx.read_mesh(path, MPI.COMM_SELF)
+    V = fem.functionspace(msh, ("Lagrange", 1))
+    f = fem.Function(V)
+    adios4dolfinx.read_function(path, f, time=0.0, name="psi")
+    x = V.tabulate_dof_coordinates()[:, :2]
+    order = np.lexsort((np.round(x[:, 1], 9), np.round(x[:, 0], 9)))
+    return x[order], f.x.array[order]
+
+
+def test_show_lists_only_active_terms(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[model]\na = 0.03\nb = 0.9\n")
+    out = fem_drum("show", scene, check=True).stdout
+    assert "μ = artanh ψ − 0.03 q − (0.9 + 0.03 q) ψ − ∇²ψ" in out
+    assert "active terms: artanh, gradient, a, b, c" in out
+    assert "unknowns: 34" in out and "interval" in out
+    out = fem_drum("show", scene, "--set", "model.a=0.0", check=True).stdout
+    assert "μ = artanh ψ − 0.9 ψ − ∇²ψ" in out and "q =" not in out
+    assert "active terms: artanh, gradient, b\n" in out
+    out = fem_drum("show", scene, "--set", "model.d=0.2", "--set", "model.e=-0.1", check=True).stdout
+    assert "0.2 q ψ²" in out and "-0.1 q ψ³" in out
+    dimensional = write_scene(tmp_path / "d.toml", "[domain]\nR = 8.0\nh = 1.0\n"
+                              "[model]\na = 0.0075\nb = 1.8\nD = 2.0\nK = 8.0\n")
+    out = fem_drum("show", dimensional, check=True).stdout
+    # eq. (20): lengths / (K/D)^½ = / 2, a·K/D² = × 2, b / D
+    assert "R = 4.0" in out and "μ = artanh ψ − 0.015 q − (0.9 + 0.015 q) ψ − ∇²ψ" in out
+
+
+BAD = [
+    ("[model]\nalpha = 1.0\n", "alpha"),
+    ('[domain]\nR = "four"\n', "domain.R"),
+    ("[domain]\nR = -1.0\n", "domain.R"),
+    ("[initial]\nmean = 1.0\n", "initial.mean"),
+    ("[initial]\nmean = 0.5\namplitude = 0.5\n", "initial.amplitude"),
+    ("[domain]\nR = 4.0\nL = 10.3\nh = 0.5\n", "domain.L"),
+    ("[time]\ndt = 0.0\n", "time.dt"),
+    ("[model]\nb = nan\n", "model.b"),
+    ("[time]\nt_end = inf\n", "time.t_end"),
+    ('[domain]\nR = 4.0\nL = 8.0\nh = 0.5\nmesh_file = "no/such.msh"\n', "no/such.msh"),
+    ("[model\na = 1\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, needle", BAD, ids=[b[1] for b in BAD])
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, text, needle):
+    scene = write_scene(tmp_path / "bad.toml", text)
+    out = tmp_path / "out"
+    proc = fem_drum("run", scene, "-o", out)
+    assert proc.returncode == 2, proc.stderr
+    message = proc.stderr.strip().splitlines()
+    assert len(message) == 1 and needle in message[0], proc.stderr
+    assert not out.exists()
+
+
+def test_missing_scene_file_exits_2(tmp_path):
+    proc = fem_drum("run", tmp_path / "nowhere.toml", "-o", tmp_path / "out")
+    assert proc.returncode == 2 and "nowhere.toml" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_folder_with_another_run_is_refused(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\nt_end = 0.1\n")
+    out = tmp_path / "out"
+    assert fem_drum("run", scene, "-o", out).returncode == 0
+    before = (out / "timeseries.csv").read_text()
+    proc = fem_drum("run", scene, "-o", out)
+    assert proc.returncode == 2 and "already holds a run" in proc.stderr
+    assert (out / "timeseries.csv").read_text() == before  # untouched
+    assert fem_drum("run", scene, "-o", out, "--overwrite").returncode == 0
+
+
+def test_solver_failure_exits_1_and_keeps_the_last_state(tmp_path):
+    # a Newton budget of one iteration cannot converge; dt_min stops the halving early
+    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\ndt = 0.5\n"
+                        "t_end = 1.0\ndt_min = 0.2\n[solver]\nmax_it = 1\n")
+    out = tmp_path / "out"
+    proc = fem_drum("run", scene, "-o", out)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "solver failure" in proc.stdout
+    assert (out / "checkpoint.bp" / "state.json").exists()
+
+
+def test_petsc_options_reach_the_solver(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\nt_end = 0.05\n")
+    proc = fem_drum("run", scene, "-o", tmp_path / "o", "-fem_drum_ksp_view")
+    assert proc.returncode == 0 and "type: gmres" not in proc.stdout and "mumps" in proc.stdout
+    proc = fem_drum("run", scene, "-o", tmp_path / "p", "-fem_drum_ksp_type", "gmres",
+                    "-fem_drum_pc_type", "ilu", "-fem_drum_ksp_rtol", "1e-12", "-fem_drum_ksp_view")
+    assert proc.returncode == 0 and "type: gmres" in proc.stdout
+
+
+def test_reference_static_cli(tmp_path):
+    out = tmp_path / "static.csv"
+    fem_drum("reference", "static", "--a", "0.03", "-o", out, check=True)
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 401 and abs(float(rows[200]["bvp"]) - 0.4132) < 1e-3
+
+
+def test_kill_and_restart_gives_the_uninterrupted_result(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", SMALL_2D.format(t_end=120.0, times=[0.0, 20.0, 60.0]))
+    ref = tmp_path / "ref"
+    fem_drum("run", scene, "-o", ref, check=True)
+    rng = np.random.default_rng(int.from_bytes(os.urandom(4), "little"))
+    started = time.perf_counter()
+    wall = sum(float(row["wall"]) for row in read_series(ref))  # stepping time
+    delay = rng.uniform(2.5, 2.5 + max(0.5, 0.8 * wall))  # start-up takes about 2 s
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    print(f"killed after {time.perf_counter() - started:.2f} s")
+    fem_drum("run", "--restart", out, check=True)
+    t_ref = [float(r["t"]) for r in read_series(ref)]
+    t_out = [float(r["t"]) for r in read_series(out)]
+    assert t_out == t_ref  # the same steps: no gap, no repeat
+    x_ref, psi_ref = final_field(ref)
+    x_out, psi_out = final_field(out)
+    np.testing.assert_allclose(x_out, x_ref, atol=1e-12)
+    assert np.max(np.abs(psi_out - psi_ref)) < 1e-10
+    import meshio
+
+    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:
+        reader.read_points_cells()
+        times = [reader.read_data(k)[0] for k in range(reader.num_steps)]
+    assert times == [0.0, 20.0, 60.0]
+
+
+def test_restart_on_another_rank_count(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", SMALL_2D.format(t_end=40.0, times=[0.0, 20.0]))
+    ref = tmp_path / "ref"
+    longer = ["--set", "time.t_end=80.0", "--set", "output.times=[0.0, 20.0, 40.0]"]
+    fem_drum("run", scene, "-o", ref, *longer, check=True)  # 40 is a stop here too
+    out = tmp_path / "out"
+    fem_drum("run", scene, "-o", out, ranks=2, check=True)  # written on 2 ranks
+    fem_drum("run", "--restart", out, *longer, check=True)  # resumed on 1
+    t_ref = [float(r["t"]) for r in read_series(ref)]
+    t_out = [float(r["t"]) for r in read_series(out)]
+    assert len(t_out) == len(t_ref) and np.allclose(t_out, t_ref, rtol=1e-9)
+    x_ref, psi_ref = final_field(ref)
+    x_out, psi_out = final_field(out)
+    np.testing.assert_allclose(x_out, x_ref, atol=1e-12)
+    assert np.max(np.abs(psi_out - psi_ref)) < 1e-8
+
+
+def test_adaptive_agrees_with_fixed_within_its_tolerance():
+    """The adaptive run's global error (against a fine fixed-step run) is bounded by
+    the sum of its local error estimates plus the fine run's own error."""
+    from fem_drum.scene import Domain, Initial, Model, Scene, Time
+    from fem_drum.stepping import Simulation
+
+    def f(x):
+        return 0.05 * np.cos(1.5 * np.pi * (x[0] + 4.0) / 4.0)
+
+    def run(**time_kw):
+        sc = Scene(domain=Domain(R=4.0, h=0.1), model=Model(a=0.03, b=0.9),
+                   initial=Initial(function=f), time=Time(t_end=4.0, **time_kw))
+        sim = Simulation(sc)
+        sim.advance(4.0)
+        return sim
+
+    fine = run(dt=1e-4)
+    coarse_fixed = run(dt=2e-4)
+    fine_err = np.max(np.abs(fine.profile()[1] - coarse_fixed.profile()[1]))  # ≈ BE error at 1e-4
+    for tol in (1e-3, 1e-4):
+        adaptive = run(dt=1e-3, adaptive=True, tol=tol, dt_max=0.5)
+        err = np.max(np.abs(adaptive.profile()[1] - fine.profile()[1]))
+        budget = sum(r.err for r in adaptive.records)
+        steps = len(adaptive.records) - 1
+        print(f"tol {tol:g}: {steps} steps, error {err:.2e}, budget {budget:.2e}")
+        assert err <= budget + 2 * fine_err
+        assert steps < 4.0 / 1e-3  # fewer steps than a fixed step of its smallest size
