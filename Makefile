@@ -33,8 +33,9 @@ demo: env
 demos: demo
 	$(ENV) mpirun -n $(NPROC) $(PYTHON) demos/radial_segregation.py --out out/radial
 
+# ruff is a developer tool, not part of the environment: pip install ruff
 lint:
-	$(ENV) $(PYTHON) -m ruff check . || ruff check .
+	ruff check . && ruff format --check .
 
 clean:
 	rm -rf out .pytest_cache

@@ -39,8 +39,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="out/axial", help="output folder")
     parser.add_argument("--t-end", type=float, default=None, help="final time (default 2000)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of the initial noise "
-                        "(a function of position: the same field on any number of ranks)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=1,
+        help="seed of the initial noise "
+        "(a function of position: the same field on any number of ranks)",
+    )
     parser.add_argument("--L", type=float, default=None, help="axial length (default 128)")
     parser.add_argument("--h", type=float, default=0.5, help="mesh size (default 0.5)")
     parser.add_argument("--dt-max", type=float, default=5.0, help="largest time step")
@@ -64,8 +69,11 @@ def main(argv=None):
     start = time.perf_counter()
     sim = Simulation(scene, comm)
     ndofs = sim.W.dofmap.index_map.size_global * sim.W.dofmap.index_map_bs
-    log(comm, f"axial bands: R = {R}, L = {L:g}, h = {args.h}, {ndofs} unknowns, "
-              f"{comm.size} rank(s), t_end = {t_end:g}")
+    log(
+        comm,
+        f"axial bands: R = {R}, L = {L:g}, h = {args.h}, {ndofs} unknowns, "
+        f"{comm.size} rank(s), t_end = {t_end:g}",
+    )
     fields = FieldWriter(out / "fields.xdmf", sim.mesh, comm)
     fields.write(0.0, sim.psi, sim.mu)
     grids = {}
@@ -77,8 +85,11 @@ def main(argv=None):
             last_report[0] = now
             elapsed = now - start
             eta = elapsed / max(s.t, 1e-9) * (t_end - s.t)
-            log(comm, f"  t = {s.t:8.1f}  dt = {rec.dt:6.3f}  ψ ∈ [{rec.psi_min:+.3f}, "
-                      f"{rec.psi_max:+.3f}]  wall {elapsed:6.0f} s  (eta {eta:.0f} s)")
+            log(
+                comm,
+                f"  t = {s.t:8.1f}  dt = {rec.dt:6.3f}  ψ ∈ [{rec.psi_min:+.3f}, "
+                f"{rec.psi_max:+.3f}]  wall {elapsed:6.0f} s  (eta {eta:.0f} s)",
+            )
 
     with TimeSeriesWriter(out / "timeseries.csv", comm) as series:
         series.write(sim.records[0])
@@ -94,21 +105,30 @@ def main(argv=None):
             x, y, grid = to_grid(coords, values, R, L)
             grids[t] = grid
             _, centre = axial_profile(x, grid, 0.0)
-            log(comm, f"t = {t:7g}: centre ψ ∈ [{centre.min():+.3f}, {centre.max():+.3f}], "
-                      f"{band_count(centre)} S-rich bands at x = 0, "
-                      f"wall {time.perf_counter() - start:.0f} s")
+            log(
+                comm,
+                f"t = {t:7g}: centre ψ ∈ [{centre.min():+.3f}, {centre.max():+.3f}], "
+                f"{band_count(centre)} S-rich bands at x = 0, "
+                f"wall {time.perf_counter() - start:.0f} s",
+            )
     wall = time.perf_counter() - start
     steps = len(sim.records) - 1
-    log(comm, f"{steps} steps to t = {t_end:g} in {wall:.1f} s on {comm.size} rank(s): "
-              f"{wall / t_end * 1000:.2f} s per 1000 time units")
+    log(
+        comm,
+        f"{steps} steps to t = {t_end:g} in {wall:.1f} s on {comm.size} rank(s): "
+        f"{wall / t_end * 1000:.2f} s per 1000 time units",
+    )
 
     if comm.rank == 0:
         fig, axes = viz.frames_figure([grids[t] for t in frames], frames, x, y)
         viz.save(fig, out / "fig4_frames.png")
         X, Y = np.meshgrid(x, y, indexing="ij")
-        cols = {"x": np.tile(X.ravel(), len(frames)), "y": np.tile(Y.ravel(), len(frames)),
-                "t": np.repeat(frames, X.size).astype(float),
-                "psi": np.concatenate([grids[t].ravel() for t in frames])}
+        cols = {
+            "x": np.tile(X.ravel(), len(frames)),
+            "y": np.tile(Y.ravel(), len(frames)),
+            "t": np.repeat(frames, X.size).astype(float),
+            "psi": np.concatenate([grids[t].ravel() for t in frames]),
+        }
         write_columns(out / "fig4_frames.csv", cols, comm)
 
         positions = [0.0, R / 2, R]

@@ -69,7 +69,10 @@ def main(argv=None):
         log(comm, f"FD reference: the paper's step is refused — {exc}")
     n_fd = round(2 * R / dx_fd)
     x_fd = fd.grid(R, n_fd)
-    log(comm, f"FD reference: Δx = {dx_fd}, Δt = {0.9 * fd.stability_limit(p, dx_fd):.3g} (0.9 × limit)")
+    log(
+        comm,
+        f"FD reference: Δx = {dx_fd}, Δt = {0.9 * fd.stability_limit(p, dx_fd):.3g} (0.9 × limit)",
+    )
     fd_profiles = None
     if comm.rank == 0:
         psi0_fd = initial.evaluate(x_fd[None, :], scene.domain)
@@ -83,7 +86,10 @@ def main(argv=None):
         for t in TIMES:
             sim.advance(t, callback=lambda s, r: series.write(r))
             fem_profiles.append(sim.profile())
-            log(comm, f"FEM t = {t:5.1f}: ψ in [{sim.psi_range()[0]:+.3f}, {sim.psi_range()[1]:+.3f}]")
+            log(
+                comm,
+                f"FEM t = {t:5.1f}: ψ in [{sim.psi_range()[0]:+.3f}, {sim.psi_range()[1]:+.3f}]",
+            )
     x_fem = fem_profiles[0][0]
     bvp = st.solve_static(0.03, B, R)
     analytic = st.analytic(x_fem, 0.03, B, R)
@@ -112,7 +118,9 @@ def main(argv=None):
         write_columns(out / "fig2_fd_profiles.csv", fd_cols, comm)
 
         fig, ax = viz.radial_figure(f"Radial segregation, a = 0.03, b = {B}, R = {R:g}")
-        for color, t, (x, psi), psi_fd in zip(viz.colors(len(TIMES)), TIMES, fem_profiles, fd_profiles):
+        for color, t, (x, psi), psi_fd in zip(
+            viz.colors(len(TIMES)), TIMES, fem_profiles, fd_profiles
+        ):
             ax.plot(x, psi, color=color, lw=1.4, label=f"FEM t = {t:g}")
             stride = max(1, len(x_fd) // 40)
             ax.plot(x_fd[::stride], psi_fd[::stride], "o", ms=3, color=color, mfc="none")
@@ -124,7 +132,9 @@ def main(argv=None):
 
     # ---------------------------------------------------------------- Fig. 3
     static_cols = {}
-    fig3 = viz.radial_figure(f"Static radial profiles, b = {B}, R = {R:g}") if comm.rank == 0 else None
+    fig3 = (
+        viz.radial_figure(f"Static radial profiles, b = {B}, R = {R:g}") if comm.rank == 0 else None
+    )
     for color, a in zip(viz.colors(len(A_VALUES)), A_VALUES):
         steady = Simulation(
             Scene(domain=Domain(R=R, h=h), model=Model(a=a, b=B), initial=Initial(amplitude=0.0)),
@@ -142,8 +152,14 @@ def main(argv=None):
             note(f"|BVP - analytic| (a = {a:g})", np.max(np.abs(sol(x) - st.analytic(x, a, B, R))))
         if comm.rank == 0:
             ax = fig3[1]
-            ax.plot(x[:: max(1, len(x) // 50)], psi[:: max(1, len(x) // 50)], "o", ms=3,
-                    color=color, mfc="none")
+            ax.plot(
+                x[:: max(1, len(x) // 50)],
+                psi[:: max(1, len(x) // 50)],
+                "o",
+                ms=3,
+                color=color,
+                mfc="none",
+            )
             ax.plot(x, sol(x), "--", color=color, lw=1.0, label=f"a = {a:g} (FEM ○, BVP --)")
             if a <= 0.05:
                 ax.plot(x, st.analytic(x, a, B, R), "-", color=color, lw=1.8, alpha=0.7)
@@ -155,8 +171,11 @@ def main(argv=None):
         write_columns(out / "fig3_static_profiles.csv", static_cols, comm)
         write_columns(out / "agreement.csv", agreement, comm)
     sim.close()
-    log(comm, f"wrote {out}/fig2_radial_evolution.png, fig3_static_profiles.png and CSVs "
-              f"in {time.perf_counter() - start:.1f} s on {comm.size} rank(s)")
+    log(
+        comm,
+        f"wrote {out}/fig2_radial_evolution.png, fig3_static_profiles.png and CSVs "
+        f"in {time.perf_counter() - start:.1f} s on {comm.size} rank(s)",
+    )
 
 
 if __name__ == "__main__":

@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fem-drum",
         description="Segregation of granular mixtures in a rotating drum (Puri-Hayakawa model).",
         epilog="Unrecognised -options are passed to PETSc (prefix fem_drum_, e.g. "
-               "-fem_drum_ksp_type gmres).",
+        "-fem_drum_ksp_type gmres).",
     )
     parser.add_argument("--version", action="version", version=f"fem-drum {__version__}")
     sub = parser.add_subparsers(dest="command")
@@ -73,12 +73,22 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scene file")
     run.add_argument("scene", nargs="?", help="scene file (TOML); with --restart, optional")
     run.add_argument("-o", "--out", help="output folder (default: the scene's output.folder)")
-    run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                     help="override a scene value (repeatable)")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a scene value (repeatable)",
+    )
     run.add_argument("--restart", metavar="OUT", help="continue the run in OUT from its checkpoint")
     run.add_argument("--overwrite", action="store_true", help="replace a run already in OUT")
-    run.add_argument("--progress", type=float, default=10.0, metavar="SECONDS",
-                     help="seconds between progress lines (default 10)")
+    run.add_argument(
+        "--progress",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="seconds between progress lines (default 10)",
+    )
 
     show = sub.add_parser("show", help="print the resolved scene, its equation and size")
     show.add_argument("scene")
@@ -113,7 +123,9 @@ def _petsc_cli(extra: list[str]) -> None:
 
             raise SceneError(f"unrecognised argument {key!r} (PETSc options start with -)")
         value = None
-        if i + 1 < len(extra) and not (extra[i + 1].startswith("-") and not _is_number(extra[i + 1])):
+        if i + 1 < len(extra) and not (
+            extra[i + 1].startswith("-") and not _is_number(extra[i + 1])
+        ):
             value = extra[i + 1]
             i += 1
         opts[key.lstrip("-")] = "" if value is None else value
@@ -161,14 +173,20 @@ def _cmd_show(args) -> int:
         where = f"[-{d.R:g}, {d.R:g}]" + ("" if d.L is None else f" x [0, {d.L:g}) periodic in y")
         kind = d.mesh_file or ("interval" if d.dim == 1 else f"{d.cell} {d.cells()}")
         print(f"domain: {where}; mesh: {kind}, {cells} cells, h = {d.h:g}")
-        print(f"unknowns: {2 * n} (P{d.degree} x P{d.degree}: ψ and μ, {n} each"
-              + (", before the periodic identification)" if d.dim == 2 else ")"))
+        print(
+            f"unknowns: {2 * n} (P{d.degree} x P{d.degree}: ψ and μ, {n} each"
+            + (", before the periodic identification)" if d.dim == 2 else ")")
+        )
         t = work.time
-        print(f"time: backward Euler to t = {t.t_end:g}, dt = {t.dt:g}"
-              + (f", adaptive (tol = {t.tol:g}, dt_max = {t.dt_max})" if t.adaptive else ""))
+        print(
+            f"time: backward Euler to t = {t.t_end:g}, dt = {t.dt:g}"
+            + (f", adaptive (tol = {t.tol:g}, dt_max = {t.dt_max})" if t.adaptive else "")
+        )
         out = work.output
-        print(f"output: {out.folder}; fields at {list(out.times) or 'no times'}; "
-              f"time series {'on' if out.timeseries else 'off'}")
+        print(
+            f"output: {out.folder}; fields at {list(out.times) or 'no times'}; "
+            f"time series {'on' if out.timeseries else 'off'}"
+        )
     return EXIT_OK
 
 
@@ -188,8 +206,14 @@ def _cmd_run(args) -> int:
     else:
         scene = _load(args.scene, args.set)
     folder = args.restart or args.out or scene.output.folder
-    summary = runner.run(scene, folder, MPI.COMM_WORLD, restart=bool(args.restart),
-                         overwrite=args.overwrite, progress_every=args.progress)
+    summary = runner.run(
+        scene,
+        folder,
+        MPI.COMM_WORLD,
+        restart=bool(args.restart),
+        overwrite=args.overwrite,
+        progress_every=args.progress,
+    )
     return EXIT_OK if summary.status == "finished" else EXIT_FAILURE
 
 
@@ -237,7 +261,11 @@ def _cmd_reference(args) -> int:
         if args.dt is not None:
             fd.check_step(p, args.dt, 2 * d.R / nx, d.L / ny)
         out = fd.simulate_2d(psi0, p, d.L, times, dt=args.dt)
-        cols = {"x": X.ravel(), "y": Y.ravel(), **{f"psi_t{t:g}": v.ravel() for t, v in zip(times, out)}}
+        cols = {
+            "x": X.ravel(),
+            "y": Y.ravel(),
+            **{f"psi_t{t:g}": v.ravel() for t, v in zip(times, out)},
+        }
     write_columns(args.out, cols)
     print(f"FD reference at t = {times} written to {args.out}")
     return EXIT_OK

@@ -55,7 +55,9 @@ def mixed_forms(
     W = u.function_space
     msh = W.mesh
     degree = W.sub(0).element.basix_element.degree
-    dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": qdeg or quadrature_degree(degree)})
+    dx = ufl.Measure(
+        "dx", domain=msh, metadata={"quadrature_degree": qdeg or quadrature_degree(degree)}
+    )
     x = ufl.SpatialCoordinate(msh)[0]
     psi, mu = ufl.split(u)
     v, w = ufl.TestFunctions(W)

@@ -40,9 +40,7 @@ def write_columns(path, columns: Mapping[str, Sequence], comm: MPI.Comm = MPI.CO
         writer = csv.writer(fh)
         writer.writerow(names)
         for i in range(n):
-            writer.writerow(
-                [_fmt(columns[k][i]) if i < len(columns[k]) else "" for k in names]
-            )
+            writer.writerow([_fmt(columns[k][i]) if i < len(columns[k]) else "" for k in names])
     tmp.replace(path)  # never leave a half-written table under the final name
 
 
@@ -57,7 +55,13 @@ class TimeSeriesWriter:
     a killed run keeps everything up to its last step."""
 
     def __init__(self, path, comm: MPI.Comm = MPI.COMM_WORLD, append: bool = False):
-        self.comm, self.path, self._fh, self._writer, self._names = comm, Path(path), None, None, None
+        self.comm, self.path, self._fh, self._writer, self._names = (
+            comm,
+            Path(path),
+            None,
+            None,
+            None,
+        )
         self._append = append
 
     def write(self, record):
@@ -114,8 +118,11 @@ class FieldWriter:
         cell_coords = all_coords[cell_dofs]  # (cells, vertices per cell, gdim)
         gathered = comm.gather((cell_coords, self._dof_coords), root=0)
         self.times: list[float] = []
-        self._cell_type = {1: "Polyline", 2: None}[tdim] if tdim == 1 else (
-            "Triangle" if cell_dofs.shape[1] == 3 else "Quadrilateral")
+        self._cell_type = (
+            {1: "Polyline", 2: None}[tdim]
+            if tdim == 1
+            else ("Triangle" if cell_dofs.shape[1] == 3 else "Quadrilateral")
+        )
         if comm.rank == 0:
             cc = np.concatenate([g[0] for g in gathered])
             nv = cc.shape[1]
@@ -148,7 +155,9 @@ class FieldWriter:
         view = np.ascontiguousarray(self._keys).view([("", np.int64)] * self._keys.shape[1]).ravel()
         q = np.ascontiguousarray(keys).view([("", np.int64)] * keys.shape[1]).ravel()
         idx = np.searchsorted(view, q)
-        if idx.size and (np.any(idx >= view.size) or np.any(view[np.minimum(idx, view.size - 1)] != q)):
+        if idx.size and (
+            np.any(idx >= view.size) or np.any(view[np.minimum(idx, view.size - 1)] != q)
+        ):
             raise RuntimeError("output vertices do not match the mesh cells")
         return idx
 
@@ -213,31 +222,44 @@ class FieldWriter:
         npts, gdim = self.points.shape
         ncells, nv = self.cells.shape
         geom = "XY"
-        lines = ['<?xml version="1.0"?>', '<Xdmf Version="3.0">', "  <Domain>",
-                 '    <Grid Name="fields" GridType="Collection" CollectionType="Temporal">']
+        lines = [
+            '<?xml version="1.0"?>',
+            '<Xdmf Version="3.0">',
+            "  <Domain>",
+            '    <Grid Name="fields" GridType="Collection" CollectionType="Temporal">',
+        ]
         for k, t in enumerate(self.times):
-            lines += [f'      <Grid Name="t{k}" GridType="Uniform">',
-                      f'        <Time Value="{t!r}" />',
-                      f'        <Topology TopologyType="{self._cell_type}" NumberOfElements="{ncells}"'
-                      + (' NodesPerElement="2"' if self._cell_type == "Polyline" else "") + ">",
-                      f'          <DataItem Dimensions="{ncells} {nv}" NumberType="Int" '
-                      f'Format="HDF">{h5}:/Mesh/topology</DataItem>',
-                      "        </Topology>"]
+            lines += [
+                f'      <Grid Name="t{k}" GridType="Uniform">',
+                f'        <Time Value="{t!r}" />',
+                f'        <Topology TopologyType="{self._cell_type}" NumberOfElements="{ncells}"'
+                + (' NodesPerElement="2"' if self._cell_type == "Polyline" else "")
+                + ">",
+                f'          <DataItem Dimensions="{ncells} {nv}" NumberType="Int" '
+                f'Format="HDF">{h5}:/Mesh/topology</DataItem>',
+                "        </Topology>",
+            ]
             if gdim == 1:
-                lines += ['        <Geometry GeometryType="XYZ">',
-                          f'          <DataItem Dimensions="{npts} 3" Format="HDF">'
-                          f'{h5}:/Mesh/geometry3</DataItem>',
-                          "        </Geometry>"]
+                lines += [
+                    '        <Geometry GeometryType="XYZ">',
+                    f'          <DataItem Dimensions="{npts} 3" Format="HDF">'
+                    f"{h5}:/Mesh/geometry3</DataItem>",
+                    "        </Geometry>",
+                ]
             else:
-                lines += [f'        <Geometry GeometryType="{geom}">',
-                          f'          <DataItem Dimensions="{npts} {gdim}" Format="HDF">'
-                          f'{h5}:/Mesh/geometry</DataItem>',
-                          "        </Geometry>"]
+                lines += [
+                    f'        <Geometry GeometryType="{geom}">',
+                    f'          <DataItem Dimensions="{npts} {gdim}" Format="HDF">'
+                    f"{h5}:/Mesh/geometry</DataItem>",
+                    "        </Geometry>",
+                ]
             for name in ("psi", "mu"):
-                lines += [f'        <Attribute Name="{name}" AttributeType="Scalar" Center="Node">',
-                          f'          <DataItem Dimensions="{npts} 1" Format="HDF">'
-                          f'{h5}:/Function/{name}/{k}</DataItem>',
-                          "        </Attribute>"]
+                lines += [
+                    f'        <Attribute Name="{name}" AttributeType="Scalar" Center="Node">',
+                    f'          <DataItem Dimensions="{npts} 1" Format="HDF">'
+                    f"{h5}:/Function/{name}/{k}</DataItem>",
+                    "        </Attribute>",
+                ]
             lines.append("      </Grid>")
         lines += ["    </Grid>", "  </Domain>", "</Xdmf>", ""]
         if gdim == 1:  # intervals are stored with three coordinates (x, 0, 0)
@@ -255,8 +277,9 @@ class MeshFileError(ValueError):
     """A mesh file is missing, unreadable or does not describe the scene's drum."""
 
 
-def read_mesh(path, comm: MPI.Comm = MPI.COMM_WORLD, R: float | None = None,
-              L: float | None = None):
+def read_mesh(
+    path, comm: MPI.Comm = MPI.COMM_WORLD, R: float | None = None, L: float | None = None
+):
     """Read a triangle mesh of the drum with meshio (rank 0) and distribute it.
 
     The mesh must cover [−R, R] × [0, L] (checked when R and L are given) and, for
@@ -304,17 +327,24 @@ def _check_drum_mesh(path, points, R, L):
     lo, hi = points.min(axis=0), points.max(axis=0)
     if R is not None and L is not None:
         expected_lo, expected_hi = np.array([-R, 0.0]), np.array([R, L])
-        if not (np.allclose(lo, expected_lo, atol=1e-8 * L) and np.allclose(hi, expected_hi, atol=1e-8 * L)):
-            return (f"mesh file {path} spans [{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}], "
-                    f"but the scene's drum is [{-R:g}, {R:g}] x [0, {L:g}]")
+        if not (
+            np.allclose(lo, expected_lo, atol=1e-8 * L)
+            and np.allclose(hi, expected_hi, atol=1e-8 * L)
+        ):
+            return (
+                f"mesh file {path} spans [{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}], "
+                f"but the scene's drum is [{-R:g}, {R:g}] x [0, {L:g}]"
+            )
     else:
         L = hi[1] - lo[1]
     tol = 1e-8 * max(1.0, L)
     bottom = np.sort(points[np.abs(points[:, 1] - lo[1]) < tol, 0])
     top = np.sort(points[np.abs(points[:, 1] - hi[1]) < tol, 0])
     if bottom.size != top.size or np.max(np.abs(bottom - top), initial=0.0) > tol:
-        return (f"mesh file {path} is not periodic in y: the nodes on y = {lo[1]:g} and "
-                f"y = {hi[1]:g} do not match (mesh it with gmsh 'Periodic Curve')")
+        return (
+            f"mesh file {path} is not periodic in y: the nodes on y = {lo[1]:g} and "
+            f"y = {hi[1]:g} do not match (mesh it with gmsh 'Periodic Curve')"
+        )
     return None
 
 

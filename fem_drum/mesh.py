@@ -10,7 +10,6 @@ from mpi4py import MPI
 
 from fem_drum.scene import Domain
 
-
 MESH_DIR = Path(__file__).resolve().parents[1] / "meshes"
 
 

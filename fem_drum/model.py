@@ -60,8 +60,9 @@ class Physics:
         s = []
         if self.a:
             s.append(f"{self.a:g} q")
-        lin = " + ".join(t for t in (f"{self.b:g}" if self.b else "",
-                                     f"{self.c:g} q" if self.c else "") if t)
+        lin = " + ".join(
+            t for t in (f"{self.b:g}" if self.b else "", f"{self.c:g} q" if self.c else "") if t
+        )
         if lin:
             s.append(f"({lin}) ψ" if "+" in lin or "q" in lin else f"{lin} ψ")
         if self.d:

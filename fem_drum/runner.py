@@ -24,8 +24,16 @@ from fem_drum import io as fio
 from fem_drum.scene import Scene, SceneError
 from fem_drum.stepping import Simulation, StepFailure
 
-RUN_FILES = ("scene.toml", "run.json", "timeseries.csv", "fields.xdmf", "fields.h5",
-             fio.CHECKPOINT, "checkpoint.old.bp", "checkpoint.new.bp")
+RUN_FILES = (
+    "scene.toml",
+    "run.json",
+    "timeseries.csv",
+    "fields.xdmf",
+    "fields.h5",
+    fio.CHECKPOINT,
+    "checkpoint.old.bp",
+    "checkpoint.new.bp",
+)
 
 
 class OutputFolderError(SceneError):
@@ -52,10 +60,14 @@ def check_folder(folder: Path, overwrite: bool, restart: bool, comm) -> None:
             error = f"output folder {folder} exists and is not a folder"
         elif restart:
             if fio.find_checkpoint(folder) is None and not (folder / "scene.toml").exists():
-                error = f"--restart {folder}: no run to continue there (no checkpoint, no scene.toml)"
+                error = (
+                    f"--restart {folder}: no run to continue there (no checkpoint, no scene.toml)"
+                )
         elif folder.exists() and any((folder / f).exists() for f in RUN_FILES) and not overwrite:
-            error = (f"output folder {folder} already holds a run; use --restart {folder} to "
-                     f"continue it, --overwrite to replace it, or another -o folder")
+            error = (
+                f"output folder {folder} already holds a run; use --restart {folder} to "
+                f"continue it, --overwrite to replace it, or another -o folder"
+            )
     error = comm.bcast(error, root=0)
     if error:
         raise OutputFolderError(error)
@@ -75,13 +87,23 @@ class Progress:
         self.last = now
         done = max(sim.t - self.t0, 1e-300)
         eta = (now - self.start) / done * (self.t_end - sim.t)
-        self.print(f"t = {sim.t:10.4g} / {self.t_end:g}  dt = {rec.dt:8.3g}  "
-                   f"newton {rec.newton_its}  ψ ∈ [{rec.psi_min:+.3f}, {rec.psi_max:+.3f}]  "
-                   f"wall {now - self.start:7.1f} s  eta {eta:7.0f} s", flush=True)
+        self.print(
+            f"t = {sim.t:10.4g} / {self.t_end:g}  dt = {rec.dt:8.3g}  "
+            f"newton {rec.newton_its}  ψ ∈ [{rec.psi_min:+.3f}, {rec.psi_max:+.3f}]  "
+            f"wall {now - self.start:7.1f} s  eta {eta:7.0f} s",
+            flush=True,
+        )
 
 
-def run(scene: Scene, folder, comm: MPI.Comm = MPI.COMM_WORLD, restart: bool = False,
-        overwrite: bool = False, printer=print, progress_every: float = 10.0) -> RunSummary:
+def run(
+    scene: Scene,
+    folder,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    restart: bool = False,
+    overwrite: bool = False,
+    printer=print,
+    progress_every: float = 10.0,
+) -> RunSummary:
     """Run ``scene`` into ``folder`` (see the module docstring)."""
     folder = Path(folder)
     say = printer if comm.rank == 0 else (lambda *a, **k: None)
@@ -93,8 +115,10 @@ def run(scene: Scene, folder, comm: MPI.Comm = MPI.COMM_WORLD, restart: bool = F
         msh, state, load = fio.read_checkpoint(checkpoint, comm)
         sim = Simulation(work, comm, mesh=msh)
         load(sim)
-        say(f"restarting from {checkpoint} at t = {sim.t:g} (written on {state['ranks']} "
-            f"rank(s), continuing on {comm.size})")
+        say(
+            f"restarting from {checkpoint} at t = {sim.t:g} (written on {state['ranks']} "
+            f"rank(s), continuing on {comm.size})"
+        )
         steps_before, rejected_before = int(state["steps"]), int(state.get("rejected", 0))
     else:
         sim = Simulation(work, comm)
@@ -142,8 +166,9 @@ def run(scene: Scene, folder, comm: MPI.Comm = MPI.COMM_WORLD, restart: bool = F
     last_ckpt = [_time.perf_counter()]
 
     def save():
-        fio.write_checkpoint(folder, sim, {"rejected": counters["rejected"],
-                                           "steps": counters["steps"]})
+        fio.write_checkpoint(
+            folder, sim, {"rejected": counters["rejected"], "steps": counters["steps"]}
+        )
         last_ckpt[0] = _time.perf_counter()
 
     def on_step(s, rec):
@@ -157,8 +182,10 @@ def run(scene: Scene, folder, comm: MPI.Comm = MPI.COMM_WORLD, restart: bool = F
             save()
 
     start = _time.perf_counter()
-    say(f"fem-drum {__version__}: {_describe(work, sim)} on {comm.size} rank(s), "
-        f"t = {sim.t:g} → {t_end:g}")
+    say(
+        f"fem-drum {__version__}: {_describe(work, sim)} on {comm.size} rank(s), "
+        f"t = {sim.t:g} → {t_end:g}"
+    )
     status = "finished"
     try:
         for target in targets:
@@ -170,18 +197,23 @@ def run(scene: Scene, folder, comm: MPI.Comm = MPI.COMM_WORLD, restart: bool = F
         status = "failed"
         save()  # the last good state
         say(f"solver failure: {exc}")
-        say(f"last good state saved in {folder / fio.CHECKPOINT} (t = {sim.t:g}); "
-            f"continue with --restart {folder} after changing the scene")
+        say(
+            f"last good state saved in {folder / fio.CHECKPOINT} (t = {sim.t:g}); "
+            f"continue with --restart {folder} after changing the scene"
+        )
     finally:
         series.close()
     wall = _time.perf_counter() - start
     _status(folder, comm, status, sim.t)
-    summary = RunSummary(sim.t, counters["steps"], counters["rejected"], wall, comm.size,
-                         status, str(folder))
+    summary = RunSummary(
+        sim.t, counters["steps"], counters["rejected"], wall, comm.size, status, str(folder)
+    )
     if sim.records:
         progress(sim, sim.records[-1], force=True)
-    say(f"{status}: t = {sim.t:g}, {summary.steps} accepted steps, {summary.rejected} "
-        f"rejected, {wall:.1f} s wall on {comm.size} rank(s) → {folder}")
+    say(
+        f"{status}: t = {sim.t:g}, {summary.steps} accepted steps, {summary.rejected} "
+        f"rejected, {wall:.1f} s wall on {comm.size} rank(s) → {folder}"
+    )
     sim.close()
     return summary
 
@@ -195,8 +227,13 @@ def _describe(scene: Scene, sim: Simulation) -> str:
 
 def _status(folder: Path, comm, status: str, t: float):
     if comm.rank == 0:
-        info = {"status": status, "t": t, "version": __version__, "ranks": comm.size,
-                "time": _time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        info = {
+            "status": status,
+            "t": t,
+            "version": __version__,
+            "ranks": comm.size,
+            "time": _time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
         tmp = folder / "run.json.part"
         tmp.write_text(json.dumps(info, indent=1))
         tmp.replace(folder / "run.json")

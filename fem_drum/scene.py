@@ -40,8 +40,12 @@ def _whole(name: str, value, length: float, label: str, h: float | None = None):
     h = value if h is None else h
     n = length / h
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
-        _fail(name, value, f"{label} = {length:g} must be a whole multiple of h = {h:g} "
-                           f"(or give the cell counts nx/ny)")
+        _fail(
+            name,
+            value,
+            f"{label} = {length:g} must be a whole multiple of h = {h:g} "
+            f"(or give the cell counts nx/ny)",
+        )
 
 
 def _positive(name: str, value):
@@ -87,7 +91,11 @@ class Domain:
                 _whole("domain.h", self.h, 2 * self.R, "2R")
             if self.L is not None and self.ny is None:
                 _whole("domain.L", self.L, self.L, "L", h=self.h)
-        if isinstance(self.degree, bool) or self.degree not in (1, 2) or not isinstance(self.degree, int):
+        if (
+            isinstance(self.degree, bool)
+            or self.degree not in (1, 2)
+            or not isinstance(self.degree, int)
+        ):
             _fail("domain.degree", self.degree, "must be 1 (P1) or 2 (P2)")
         if self.cell not in ("triangle", "quadrilateral"):
             _fail("domain.cell", self.cell, 'must be "triangle" or "quadrilateral"')
@@ -129,8 +137,11 @@ class Model:
 
     def __post_init__(self):
         if (self.D is None) != (self.K is None):
-            _fail("model.D" if self.D is None else "model.K", None,
-                  "D and K go together: give both (dimensional scene) or neither")
+            _fail(
+                "model.D" if self.D is None else "model.K",
+                None,
+                "D and K go together: give both (dimensional scene) or neither",
+            )
         if self.D is not None:
             _positive("model.D", self.D)
             _positive("model.K", self.K)
@@ -450,28 +461,45 @@ class Scene:
             dom, R=dom.R / ell, L=None if dom.L is None else dom.L / ell, h=dom.h / ell
         )
         model = dataclasses.replace(
-            m, a=m.a / rate, b=m.b / m.D, c=None if m.c is None else m.c / rate,
-            d=m.d / rate, e=m.e / rate, D=None, K=None,
+            m,
+            a=m.a / rate,
+            b=m.b / m.D,
+            c=None if m.c is None else m.c / rate,
+            d=m.d / rate,
+            e=m.e / rate,
+            D=None,
+            K=None,
         )
         tm = self.time
         time = dataclasses.replace(
-            tm, dt=tm.dt / tau, t_end=tm.t_end / tau, dt_min=tm.dt_min / tau,
+            tm,
+            dt=tm.dt / tau,
+            t_end=tm.t_end / tau,
+            dt_min=tm.dt_min / tau,
             dt_max=None if tm.dt_max is None else tm.dt_max / tau,
         )
         out = self.output
         output = dataclasses.replace(
-            out, times=tuple(t / tau for t in out.times),
+            out,
+            times=tuple(t / tau for t in out.times),
             checkpoint_every=None if out.checkpoint_every is None else out.checkpoint_every / tau,
         )
         initial = self.initial
         if initial.noise_dx is not None:
             initial = dataclasses.replace(initial, noise_dx=initial.noise_dx / ell)
-        return dataclasses.replace(self, domain=domain, model=model, time=time,
-                                   output=output, initial=initial)
+        return dataclasses.replace(
+            self, domain=domain, model=model, time=time, output=output, initial=initial
+        )
 
 
-SECTIONS = {"domain": Domain, "model": Model, "initial": Initial, "time": Time,
-            "output": Output, "solver": Solver}
+SECTIONS = {
+    "domain": Domain,
+    "model": Model,
+    "initial": Initial,
+    "time": Time,
+    "output": Output,
+    "solver": Solver,
+}
 
 
 def apply_override(data: dict, item: str):

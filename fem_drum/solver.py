@@ -190,7 +190,9 @@ class NewtonSolver:
             asm.update(alpha)
             if alpha == 1.0 and dnorm < self.stol:
                 return NewtonResult(True, it, rnorm, "update below stol")
-        return NewtonResult(False, self.max_it, rnorm, f"no convergence in {self.max_it} iterations")
+        return NewtonResult(
+            False, self.max_it, rnorm, f"no convergence in {self.max_it} iterations"
+        )
 
     def destroy(self):
         self.ksp.destroy()

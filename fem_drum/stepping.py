@@ -75,9 +75,7 @@ class Simulation:
         self.u = fem.Function(self.W, name="u")
         self.psi_n = fem.Function(self.V, name="psi_n")
         self.dt = fem.Constant(self.mesh, float(scene.time.dt))
-        self.forms = mixed_forms(
-            self.u, self.psi_n, self.dt, self.physics, scene.model.formulation
-        )
+        self.forms = mixed_forms(self.u, self.psi_n, self.dt, self.physics, scene.model.formulation)
         self._F = fem.form(self.forms.residual)
         self._J = fem.form(self.forms.jacobian)
         self._E = fem.form(self.forms.energy)
@@ -254,8 +252,13 @@ class Simulation:
     def controller_state(self) -> dict:
         """Everything besides (ψ, μ) that the future of the run depends on."""
         last_step = self._last_increment[1] if self._last_increment is not None else None
-        return {"t": self.t, "dt_next": self._dt_next, "last_err": self._last_err,
-                "last_step": last_step, "steps": len(self.records) - 1}
+        return {
+            "t": self.t,
+            "dt_next": self._dt_next,
+            "last_err": self._last_err,
+            "last_step": last_step,
+            "steps": len(self.records) - 1,
+        }
 
     def previous_psi(self) -> fem.Function:
         """ψ one accepted step ago (ψ itself before the first step)."""
@@ -304,8 +307,14 @@ class Simulation:
         self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
         self.t = previous_t
 
-    def relax(self, tol: float = 1e-12, dt0: float = 0.1, growth: float = 2.0,
-              dt_max: float = 1e8, max_steps: int = 200):
+    def relax(
+        self,
+        tol: float = 1e-12,
+        dt0: float = 0.1,
+        growth: float = 2.0,
+        dt_max: float = 1e8,
+        max_steps: int = 200,
+    ):
         """March to the steady state with growing backward Euler steps.
 
         Stops when max |ψⁿ⁺¹ − ψⁿ| < tol.  Backward Euler with a very large step is
@@ -348,7 +357,11 @@ class Simulation:
         else:
             n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
             mu_map = np.asarray(self._mu_map)
-            owned_V, owned_W, space = np.flatnonzero(mu_map < n_owned), mu_map[mu_map < n_owned], self._mu_space
+            owned_V, owned_W, space = (
+                np.flatnonzero(mu_map < n_owned),
+                mu_map[mu_map < n_owned],
+                self._mu_space,
+            )
         coords = space.tabulate_dof_coordinates()[owned_V, :gdim]
         vals = self.u.x.array[owned_W]
         coords = np.vstack(self.comm.allgather(coords))

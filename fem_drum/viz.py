@@ -35,8 +35,16 @@ def frames_figure(grids, times, x, y):
     strip = min(1.0, max(0.35, width * (2 * R) / L))
     fig, axes = plt.subplots(n, 1, figsize=(width, 0.55 + n * (strip + 0.32)), squeeze=False)
     for ax, grid, t in zip(axes[:, 0], grids, times):
-        ax.imshow((grid > 0).astype(float), cmap="Greys", vmin=0, vmax=1, origin="lower",
-                  extent=[y[0], y[-1], x[0], x[-1]], interpolation="nearest", aspect="auto")
+        ax.imshow(
+            (grid > 0).astype(float),
+            cmap="Greys",
+            vmin=0,
+            vmax=1,
+            origin="lower",
+            extent=[y[0], y[-1], x[0], x[-1]],
+            interpolation="nearest",
+            aspect="auto",
+        )
         ax.set_yticks([x[0], 0, x[-1]])
         ax.set_ylabel("x", fontsize=8)
         ax.tick_params(labelsize=7)
@@ -49,8 +57,9 @@ def frames_figure(grids, times, x, y):
 
 def axial_profiles_figure(y, profiles, positions, times):
     """Fig. 5 style: ψ(x, y) vs y at each x in positions, one curve per time."""
-    fig, axes = plt.subplots(len(positions), 1, figsize=(8, 2.4 * len(positions)),
-                             sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(
+        len(positions), 1, figsize=(8, 2.4 * len(positions)), sharex=True, constrained_layout=True
+    )
     for ax, x0, label in zip(axes, positions, "abcdef"):
         for color, t in zip(colors(len(times)), times):
             ax.plot(y, profiles[(x0, t)], color=color, lw=1.1, label=f"t = {t:g}")

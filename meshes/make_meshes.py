@@ -1,6 +1,6 @@
 """Generate the shipped meshes from their gmsh sources (needs the gmsh Python API):
 
-    scripts/fenicsx-env python3 meshes/make_meshes.py
+scripts/fenicsx-env python3 meshes/make_meshes.py
 """
 
 from pathlib import Path

@@ -30,8 +30,12 @@ def scene2d(R=4.0, L=4.0, h=0.25, dt=0.01, initial=None, **time):
 def periodic_bump(R, L, shift=0.0):
     def f(x):
         y = x[1] - shift
-        return (0.05 * np.cos(np.pi * (x[0] + R) / R) + 0.04 * np.cos(2 * np.pi * y / L)
-                * np.sin(0.5 * np.pi * x[0] / R) + 0.02 * np.sin(4 * np.pi * y / L))
+        return (
+            0.05 * np.cos(np.pi * (x[0] + R) / R)
+            + 0.04 * np.cos(2 * np.pi * y / L) * np.sin(0.5 * np.pi * x[0] / R)
+            + 0.02 * np.sin(4 * np.pi * y / L)
+        )
+
     return f
 
 
@@ -39,8 +43,15 @@ def periodic_bump(R, L, shift=0.0):
 def test_y_independent_field_reproduces_1d(comm):
     R, h = 4.0, 0.25
     two = Simulation(scene2d(R=R, L=2.0, h=h, initial=Initial(function=radial_only)), comm)
-    one = Simulation(Scene(domain=Domain(R=R, h=h), model=Model(a=A, b=B),
-                           initial=Initial(function=radial_only), time=Time(dt=0.01)), comm)
+    one = Simulation(
+        Scene(
+            domain=Domain(R=R, h=h),
+            model=Model(a=A, b=B),
+            initial=Initial(function=radial_only),
+            time=Time(dt=0.01),
+        ),
+        comm,
+    )
     two.advance(2.0)
     one.advance(2.0)
     x1, psi1 = one.profile()
@@ -56,8 +67,9 @@ def test_periodicity_and_shift_invariance(comm):
     R, L, h = 4.0, 8.0, 0.25
     k = 3  # shift by three cells
     base = Simulation(scene2d(R=R, L=L, h=h, initial=Initial(function=periodic_bump(R, L))), comm)
-    moved = Simulation(scene2d(R=R, L=L, h=h,
-                               initial=Initial(function=periodic_bump(R, L, k * h))), comm)
+    moved = Simulation(
+        scene2d(R=R, L=L, h=h, initial=Initial(function=periodic_bump(R, L, k * h))), comm
+    )
     for sim in (base, moved):
         sim.advance(1.0)
     c, v = base.gather()
@@ -165,8 +177,12 @@ def test_fem_matches_fd_in_2d(comm):
 
 @pytest.mark.mpi
 def test_shipped_gmsh_mesh_runs_periodic(comm):
-    scene = Scene(domain=Domain(R=4.0, L=32.0, h=0.5, mesh_file="periodic_rectangle.msh"),
-                  model=Model(a=A, b=B), initial=Initial(seed=2), time=Time(dt=0.05))
+    scene = Scene(
+        domain=Domain(R=4.0, L=32.0, h=0.5, mesh_file="periodic_rectangle.msh"),
+        model=Model(a=A, b=B),
+        initial=Initial(seed=2),
+        time=Time(dt=0.05),
+    )
     sim = Simulation(scene, comm)
     sim.advance(2.0)
     c, v = sim.gather()

@@ -76,7 +76,9 @@ def final_field(folder):
 
 
 def test_show_lists_only_active_terms(tmp_path):
-    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[model]\na = 0.03\nb = 0.9\n")
+    scene = write_scene(
+        tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[model]\na = 0.03\nb = 0.9\n"
+    )
     out = fem_drum("show", scene, check=True).stdout
     assert "μ = artanh ψ − 0.03 q − (0.9 + 0.03 q) ψ − ∇²ψ" in out
     assert "active terms: artanh, gradient, a, b, c" in out
@@ -84,10 +86,14 @@ def test_show_lists_only_active_terms(tmp_path):
     out = fem_drum("show", scene, "--set", "model.a=0.0", check=True).stdout
     assert "μ = artanh ψ − 0.9 ψ − ∇²ψ" in out and "q =" not in out
     assert "active terms: artanh, gradient, b\n" in out
-    out = fem_drum("show", scene, "--set", "model.d=0.2", "--set", "model.e=-0.1", check=True).stdout
+    out = fem_drum(
+        "show", scene, "--set", "model.d=0.2", "--set", "model.e=-0.1", check=True
+    ).stdout
     assert "0.2 q ψ²" in out and "-0.1 q ψ³" in out
-    dimensional = write_scene(tmp_path / "d.toml", "[domain]\nR = 8.0\nh = 1.0\n"
-                              "[model]\na = 0.0075\nb = 1.8\nD = 2.0\nK = 8.0\n")
+    dimensional = write_scene(
+        tmp_path / "d.toml",
+        "[domain]\nR = 8.0\nh = 1.0\n[model]\na = 0.0075\nb = 1.8\nD = 2.0\nK = 8.0\n",
+    )
     out = fem_drum("show", dimensional, check=True).stdout
     # eq. (20): lengths / (K/D)^½ = / 2, a·K/D² = × 2, b / D
     assert "R = 4.0" in out and "μ = artanh ψ − 0.015 q − (0.9 + 0.015 q) ψ − ∇²ψ" in out
@@ -138,8 +144,11 @@ def test_folder_with_another_run_is_refused(tmp_path):
 
 def test_solver_failure_exits_1_and_keeps_the_last_state(tmp_path):
     # a Newton budget of one iteration cannot converge; dt_min stops the halving early
-    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\ndt = 0.5\n"
-                        "t_end = 1.0\ndt_min = 0.2\n[solver]\nmax_it = 1\n")
+    scene = write_scene(
+        tmp_path / "s.toml",
+        "[domain]\nR = 4.0\nh = 0.5\n[time]\ndt = 0.5\n"
+        "t_end = 1.0\ndt_min = 0.2\n[solver]\nmax_it = 1\n",
+    )
     out = tmp_path / "out"
     proc = fem_drum("run", scene, "-o", out)
     assert proc.returncode == 1, proc.stdout + proc.stderr
@@ -151,8 +160,19 @@ def test_petsc_options_reach_the_solver(tmp_path):
     scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\nt_end = 0.05\n")
     proc = fem_drum("run", scene, "-o", tmp_path / "o", "-fem_drum_ksp_view")
     assert proc.returncode == 0 and "type: gmres" not in proc.stdout and "mumps" in proc.stdout
-    proc = fem_drum("run", scene, "-o", tmp_path / "p", "-fem_drum_ksp_type", "gmres",
-                    "-fem_drum_pc_type", "ilu", "-fem_drum_ksp_rtol", "1e-12", "-fem_drum_ksp_view")
+    proc = fem_drum(
+        "run",
+        scene,
+        "-o",
+        tmp_path / "p",
+        "-fem_drum_ksp_type",
+        "gmres",
+        "-fem_drum_pc_type",
+        "ilu",
+        "-fem_drum_ksp_rtol",
+        "1e-12",
+        "-fem_drum_ksp_view",
+    )
     assert proc.returncode == 0 and "type: gmres" in proc.stdout
 
 
@@ -173,8 +193,12 @@ def test_kill_and_restart_gives_the_uninterrupted_result(tmp_path):
     wall = sum(float(row["wall"]) for row in read_series(ref))  # stepping time
     delay = rng.uniform(2.5, 2.5 + max(0.5, 0.8 * wall))  # start-up takes about 2 s
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
-                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     time.sleep(delay)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -222,8 +246,12 @@ def test_adaptive_agrees_with_fixed_within_its_tolerance():
         return 0.05 * np.cos(1.5 * np.pi * (x[0] + 4.0) / 4.0)
 
     def run(**time_kw):
-        sc = Scene(domain=Domain(R=4.0, h=0.1), model=Model(a=0.03, b=0.9),
-                   initial=Initial(function=f), time=Time(t_end=4.0, **time_kw))
+        sc = Scene(
+            domain=Domain(R=4.0, h=0.1),
+            model=Model(a=0.03, b=0.9),
+            initial=Initial(function=f),
+            time=Time(t_end=4.0, **time_kw),
+        )
         sim = Simulation(sc)
         sim.advance(4.0)
         return sim

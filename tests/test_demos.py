@@ -13,7 +13,10 @@ REPO = Path(__file__).resolve().parents[1]
 def run_demo(name, *args):
     return subprocess.run(
         [sys.executable, str(REPO / "demos" / name), *args],
-        capture_output=True, text=True, check=True, cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=REPO,
     )
 
 

@@ -131,7 +131,7 @@ def test_collective_assembly_matches_serial(comm):
         V = fem.functionspace(msh, ("Lagrange", 1))
         v = ufl.TestFunction(V)
         x = ufl.SpatialCoordinate(msh)
-        b = assemble_vector(fem.form(ufl.exp(-x[0] ** 2) * ufl.cos(x[1]) * v * ufl.dx))
+        b = assemble_vector(fem.form(ufl.exp(-(x[0] ** 2)) * ufl.cos(x[1]) * v * ufl.dx))
         from petsc4py import PETSc
 
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)

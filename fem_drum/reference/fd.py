@@ -97,7 +97,12 @@ def _drive(psi, p: Params, q):
     return s
 
 
-def simulate_1d(psi0, p: Params, times, dt: float | None = None, safety: float = 0.9,
+def simulate_1d(
+    psi0,
+    p: Params,
+    times,
+    dt: float | None = None,
+    safety: float = 0.9,
     allow_unstable: bool = False,
 ):
     """Integrate from t = 0; returns the profiles at ``times`` (list of arrays).
@@ -140,7 +145,13 @@ def simulate_1d(psi0, p: Params, times, dt: float | None = None, safety: float =
     return out
 
 
-def simulate_2d(psi0, p: Params, L: float, times, dt: float | None = None, safety: float = 0.9,
+def simulate_2d(
+    psi0,
+    p: Params,
+    L: float,
+    times,
+    dt: float | None = None,
+    safety: float = 0.9,
     allow_unstable: bool = False,
 ):
     """As :func:`simulate_1d` on [−R, R] × [0, L), ψ0 of shape (nx, ny), periodic in y."""

@@ -69,11 +69,7 @@ def phi1(x, b: float, R: float):
     """Eq. (34): the O(a) profile."""
     x = np.asarray(x, dtype=float)
     B = _beta(b)
-    return (
-        2 * R / (B**3 * np.sinh(B * R)) * np.cosh(B * x)
-        - (x**2 - R**2 / 3) / B**2
-        - 2 / B**4
-    )
+    return 2 * R / (B**3 * np.sinh(B * R)) * np.cosh(B * x) - (x**2 - R**2 / 3) / B**2 - 2 / B**4
 
 
 def _phi2p_without_constant(x, B, R):
