@@ -83,6 +83,26 @@ def _check_dt(
     return dt
 
 
+def _integrate(psi, times, dt_max, step):
+    """Explicit Euler with ``step(h)`` (in place on ψ), landing on each output time."""
+    out, t = [], 0.0
+    for t_out in times:
+        span = t_out - t
+        if span < 0:
+            raise ValueError("times must be non-decreasing and >= 0")
+        steps = math.ceil(span / dt_max - 1e-12) if span > 0 else 0
+        h = span / steps if steps else 0.0
+        for k in range(steps):
+            step(h)
+            if not np.all(np.abs(psi) < 1):
+                raise FloatingPointError(
+                    f"ψ left (-1, 1) near t = {t + (k + 1) * h:.4g}: the step is too large"
+                )
+        t = t_out
+        out.append(psi.copy())
+    return out
+
+
 def check_step(p: Params, dt: float, dx: float, dy: float | None = None) -> float:
     """Return dt if explicit Euler is stable with it, else raise UnstableStepError."""
     return _check_dt(p, dt, dx, dy, 1.0, False)
@@ -120,29 +140,20 @@ def simulate_1d(
     inv_dx2 = 1.0 / dx**2
     lap = np.empty(n)
     dpsi = np.empty(n)
-    out, t = [], 0.0
-    for t_out in times:
-        span = t_out - t
-        if span < 0:
-            raise ValueError("times must be non-decreasing and >= 0")
-        steps = math.ceil(span / dt_max - 1e-12) if span > 0 else 0
-        h = span / steps if steps else 0.0
-        for _ in range(steps):
-            lap[1:-1] = psi[2:] - 2 * psi[1:-1] + psi[:-2]
-            lap[0] = psi[1] - psi[0]
-            lap[-1] = psi[-2] - psi[-1]
-            mu = np.arctanh(psi) - _drive(psi, p, q) - lap * inv_dx2
-            mid = 0.5 * (psi[1:] + psi[:-1])
-            flux = (1 - mid * mid) * np.diff(mu) / dx
-            dpsi[:-1] = flux
-            dpsi[-1] = 0.0
-            dpsi[1:] -= flux
-            psi += (h / dx) * dpsi
-            if not np.all(np.abs(psi) < 1):
-                raise FloatingPointError(f"ψ left (-1, 1) near t = {t:.4g}: the step is too large")
-        t = t_out
-        out.append(psi.copy())
-    return out
+
+    def step(h):
+        lap[1:-1] = psi[2:] - 2 * psi[1:-1] + psi[:-2]
+        lap[0] = psi[1] - psi[0]
+        lap[-1] = psi[-2] - psi[-1]
+        mu = np.arctanh(psi) - _drive(psi, p, q) - lap * inv_dx2
+        mid = 0.5 * (psi[1:] + psi[:-1])
+        flux = (1 - mid * mid) * np.diff(mu) / dx
+        dpsi[:-1] = flux
+        dpsi[-1] = 0.0
+        dpsi[1:] -= flux
+        psi[:] += (h / dx) * dpsi
+
+    return _integrate(psi, times, dt_max, step)
 
 
 def simulate_2d(
@@ -161,30 +172,21 @@ def simulate_2d(
     x, _ = grid(p.R, nx, L, ny)
     q = (p.R**2 - x**2)[:, None]
     dt_max = _check_dt(p, dt, dx, dy, safety, allow_unstable)
-    out, t = [], 0.0
-    for t_out in times:
-        span = t_out - t
-        if span < 0:
-            raise ValueError("times must be non-decreasing and >= 0")
-        steps = math.ceil(span / dt_max - 1e-12) if span > 0 else 0
-        h = span / steps if steps else 0.0
-        for _ in range(steps):
-            ghost = np.concatenate([psi[:1], psi, psi[-1:]], axis=0)  # mirror in x
-            lap = (ghost[2:] - 2 * psi + ghost[:-2]) / dx**2
-            lap += (np.roll(psi, -1, 1) - 2 * psi + np.roll(psi, 1, 1)) / dy**2
-            mu = np.arctanh(psi) - _drive(psi, p, q) - lap
-            mid_x = 0.5 * (psi[1:] + psi[:-1])
-            fx = (1 - mid_x**2) * (mu[1:] - mu[:-1]) / dx  # interior x faces
-            psi_up = np.roll(psi, -1, 1)
-            mid_y = 0.5 * (psi + psi_up)
-            fy = (1 - mid_y**2) * (np.roll(mu, -1, 1) - mu) / dy  # face j + 1/2
-            div = np.zeros_like(psi)
-            div[:-1] += fx / dx
-            div[1:] -= fx / dx
-            div += (fy - np.roll(fy, 1, 1)) / dy
-            psi += h * div
-            if not np.all(np.abs(psi) < 1):
-                raise FloatingPointError(f"ψ left (-1, 1) near t = {t:.4g}: the step is too large")
-        t = t_out
-        out.append(psi.copy())
-    return out
+
+    def step(h):
+        ghost = np.concatenate([psi[:1], psi, psi[-1:]], axis=0)  # mirror in x
+        lap = (ghost[2:] - 2 * psi + ghost[:-2]) / dx**2
+        lap += (np.roll(psi, -1, 1) - 2 * psi + np.roll(psi, 1, 1)) / dy**2
+        mu = np.arctanh(psi) - _drive(psi, p, q) - lap
+        mid_x = 0.5 * (psi[1:] + psi[:-1])
+        fx = (1 - mid_x**2) * (mu[1:] - mu[:-1]) / dx  # interior x faces
+        psi_up = np.roll(psi, -1, 1)
+        mid_y = 0.5 * (psi + psi_up)
+        fy = (1 - mid_y**2) * (np.roll(mu, -1, 1) - mu) / dy  # face j + 1/2
+        div = np.zeros_like(psi)
+        div[:-1] += fx / dx
+        div[1:] -= fx / dx
+        div += (fy - np.roll(fy, 1, 1)) / dy
+        psi[:] += h * div
+
+    return _integrate(psi, times, dt_max, step)
