@@ -38,4 +38,26 @@ def _check_dolfinx():
 
 _check_dolfinx()
 
+
+def _abort_on_uncaught_exception():
+    """Under mpirun, an exception on one rank would leave the others waiting in a
+    collective forever: print it and abort the whole job instead."""
+    import sys
+
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.size == 1:
+        return
+    previous = sys.excepthook
+
+    def hook(kind, value, tb):
+        previous(kind, value, tb)
+        sys.stderr.flush()
+        MPI.COMM_WORLD.Abort(1)
+
+    sys.excepthook = hook
+
+
+_abort_on_uncaught_exception()
+
 __all__ = ["__version__"]

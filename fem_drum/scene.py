@@ -269,8 +269,9 @@ class Time:
 
     A step whose Newton iteration fails is rejected and retried with dt/2, down to
     ``dt_min``.  With ``adaptive`` the step follows an estimate of the backward Euler
-    local error, max|ψⁿ⁺¹ − ψⁿ − (Δtₙ/Δtₙ₋₁)(ψⁿ − ψⁿ⁻¹)|/2, kept near ``tol``
-    (steps whose estimate exceeds 4·tol are redone smaller), between ``dt_min`` and
+    local error, e = max|ψⁿ⁺¹ − ψⁿ − (Δtₙ/Δtₙ₋₁)(ψⁿ − ψⁿ⁻¹)|/2, kept near
+    ``tol + rtol · max|ψⁿ⁺¹ − ψⁿ|`` (steps above twice that are redone smaller:
+    the relative part keeps slow growth and coarsening rates right), between ``dt_min`` and
     ``dt_max``.
     """
 
@@ -281,10 +282,14 @@ class Time:
     dt_min: float = 1e-9
     dt_max: float | None = None
     tol: float = 1e-3
+    rtol: float = 1e-2
 
     def __post_init__(self):
         _positive("time.dt", self.dt)
         _positive("time.tol", self.tol)
+        _finite("time.rtol", self.rtol, "must be a finite number >= 0")
+        if self.rtol < 0:
+            _fail("time.rtol", self.rtol, "must be >= 0")
         _positive("time.t_end", self.t_end)
         _positive("time.dt_min", self.dt_min)
         if self.dt_min > self.dt:

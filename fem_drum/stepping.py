@@ -101,6 +101,7 @@ class Simulation:
         self._dt_next = float(scene.time.dt)
         self._last_increment = None
         self._last_err = 0.0
+        self._last_ratio = 0.0
         self.records: list[StepRecord] = []
         self.set_initial(lambda x: scene.initial.evaluate(x, dom))
 
@@ -211,10 +212,10 @@ class Simulation:
                         self._undo(previous_t=self.t - step)
                         ok, reason = False, f"free energy rose by {rise:.2g}"
                 if ok and adaptive:
-                    err = self._error_estimate(previous, step)
-                    if err > 4 * tcfg.tol and step > 2 * tcfg.dt_min:
+                    ratio = self._error_estimate(previous, step)
+                    if ratio > 2.0 and step > 2 * tcfg.dt_min:
                         self._undo(previous_t=self.t - step)
-                        ok, reason = False, f"local error {err:.2g} > 4 tol"
+                        ok, reason = False, f"local error {self._last_err:.2g} above tolerance"
                 if ok:
                     break
                 rejected += 1
@@ -232,8 +233,8 @@ class Simulation:
             if callback is not None:
                 callback(self, record)
             if adaptive:
-                err = self._last_err
-                factor = 2.0 if err == 0 else min(2.0, max(0.5, 0.9 * np.sqrt(tcfg.tol / err)))
+                ratio = self._last_ratio
+                factor = 2.0 if ratio == 0 else min(2.0, max(0.5, 0.9 / np.sqrt(ratio)))
                 if its > 6:
                     factor = min(factor, 1.0)
                 grown = max(tcfg.dt_min, min(step * factor, dt_cap))
@@ -283,6 +284,7 @@ class Simulation:
         self.t = float(state["t"])
         self._dt_next = float(state["dt_next"])
         self._last_err = float(state["last_err"])
+        self._last_ratio = float(state.get("last_ratio", 0.0))
         if state.get("last_step"):
             inc = self.u.x.array[self._psi_owned] - psi_prev.x.array[self._psi_owned_V]
             self._last_increment = (inc, float(state["last_step"]))
@@ -298,8 +300,17 @@ class Simulation:
         else:
             last, last_step = self._last_increment
             err = 0.5 * np.max(np.abs(inc - (step / last_step) * last), initial=0.0)
-        self._last_err = self.comm.allreduce(float(err), op=MPI.MAX)
-        return self._last_err
+        size = np.max(np.abs(inc), initial=0.0)
+        local = np.array([err, size], dtype=np.float64)
+        both = np.empty(2)
+        self.comm.Allreduce(local, both, op=MPI.MAX)
+        err, size = both
+        self._last_err = float(err)
+        tcfg = self.scene.time
+        # the error relative to what the step itself changes: during slow growth or
+        # coarsening an absolute tolerance alone would let the rate be wrong by O(1)
+        self._last_ratio = float(err) / (tcfg.tol + tcfg.rtol * float(size))
+        return self._last_ratio
 
     def _undo(self, previous_t: float):
         """Return to the state before the last accepted try_step."""

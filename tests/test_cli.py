@@ -267,3 +267,16 @@ def test_adaptive_agrees_with_fixed_within_its_tolerance():
         print(f"tol {tol:g}: {steps} steps, error {err:.2e}, budget {budget:.2e}")
         assert err <= budget + 2 * fine_err
         assert steps < 4.0 / 1e-3  # fewer steps than a fixed step of its smallest size
+
+
+def test_an_exception_on_one_rank_aborts_the_whole_mpi_job():
+    code = (
+        "import fem_drum\nfrom mpi4py import MPI\n"
+        "if MPI.COMM_WORLD.rank == 0:\n    raise RuntimeError('rank 0 fails')\n"
+        "MPI.COMM_WORLD.barrier()\n"
+    )
+    start = time.perf_counter()
+    proc = subprocess.run(["mpirun", "-n", "2", sys.executable, "-c", code],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "rank 0 fails" in proc.stderr
+    assert time.perf_counter() - start < 60  # no rank is left waiting in the barrier
