@@ -43,9 +43,13 @@ def main():
     parser.add_argument("--ref-dt", type=float, default=0.25)
     parser.add_argument("--fixed", type=float, nargs="*", default=[4.0, 2.0, 1.0, 0.5])
     parser.add_argument("--cache", default="out/bench/adaptive_reference.npy")
-    parser.add_argument("--pairs", type=float, nargs="*",
-                        default=[1e-6, 1e-2, 1e-6, 3e-3, 1e-6, 1e-3],
-                        help="adaptive (tol, rtol) pairs, flattened")
+    parser.add_argument(
+        "--pairs",
+        type=float,
+        nargs="*",
+        default=[1e-6, 1e-2, 1e-6, 3e-3, 1e-6, 1e-3],
+        help="adaptive (tol, rtol) pairs, flattened",
+    )
     args = parser.parse_args()
     say = print if MPI.COMM_WORLD.rank == 0 else (lambda *a, **k: None)
     cache = Path(args.cache)
@@ -59,12 +63,16 @@ def main():
         ref = 2 * fixed[args.ref_dt / 2][0] - fixed[args.ref_dt][0]
         cache.parent.mkdir(parents=True, exist_ok=True)
         np.save(cache, ref)
-        say(f"reference: Richardson from fixed dt = {args.ref_dt:g}, {args.ref_dt / 2:g}; "
-            f"difference of the two {np.max(np.abs(fixed[args.ref_dt][0] - fixed[args.ref_dt / 2][0])):.2e}")
+        say(
+            f"reference: Richardson from fixed dt = {args.ref_dt:g}, {args.ref_dt / 2:g}; "
+            f"difference of the two {np.max(np.abs(ref - fixed[args.ref_dt][0])) / 2:.2e}"
+        )
     rows = []
     pairs = list(zip(args.pairs[::2], args.pairs[1::2]))
     for tol, rtol in pairs:
-        psi, n, rej, w = run(args.L, args.T, dt=0.05, adaptive=True, tol=tol, rtol=rtol, dt_max=50.0)
+        psi, n, rej, w = run(
+            args.L, args.T, dt=0.05, adaptive=True, tol=tol, rtol=rtol, dt_max=50.0
+        )
         rows.append((f"adaptive tol={tol:g} rtol={rtol:g}", n, rej, w, np.max(np.abs(psi - ref))))
     if not fixed:
         args.fixed = []
@@ -81,8 +89,10 @@ def main():
     for r in rows:
         if r[0].startswith("adaptive"):
             dt_eq = np.exp((np.log(r[4]) - icpt) / slope)
-            say(f"{r[0]}: error {r[4]:.2e} = fixed dt {dt_eq:.3g}: {args.T / dt_eq:.0f} steps "
-                f"on [0, {args.T:g}] (adaptive: {r[1]}), {20000 / dt_eq:.0f} to t = 20000")
+            say(
+                f"{r[0]}: error {r[4]:.2e} = fixed dt {dt_eq:.3g}: {args.T / dt_eq:.0f} steps "
+                f"on [0, {args.T:g}] (adaptive: {r[1]}), {20000 / dt_eq:.0f} to t = 20000"
+            )
 
 
 if __name__ == "__main__":

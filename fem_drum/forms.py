@@ -51,7 +51,15 @@ def mixed_forms(
     physics: Physics,
     formulation: str = "artanh",
     qdeg: int | None = None,
+    theta: float = 1.0,
+    mu_n=None,
 ) -> MixedForms:
+    """Residual, Jacobian, energy and mass forms.
+
+    ``theta`` < 1 (with ``mu_n``) gives the θ-method of the DOLFINx Cahn–Hilliard demo
+    in the first equation — flux (1 − ψ_θ²)∇μ_θ with ψ_θ = θψ + (1−θ)ψₙ,
+    μ_θ = θμ + (1−θ)μₙ — and the constitutive equation at the new time level.
+    """
     W = u.function_space
     msh = W.mesh
     degree = W.sub(0).element.basix_element.degree
@@ -62,13 +70,19 @@ def mixed_forms(
     psi, mu = ufl.split(u)
     v, w = ufl.TestFunctions(W)
     M = physics.mobility(psi)
+    mu_flux = mu
+    if theta != 1.0:
+        if mu_n is None:
+            raise ValueError("the θ-method needs μ at the previous step (mu_n)")
+        M = physics.mobility(theta * psi + (1 - theta) * psi_n)
+        mu_flux = theta * mu + (1 - theta) * mu_n
     if formulation == "artanh":
-        F = ((psi - psi_n) / dt * v + M * ufl.inner(ufl.grad(mu), ufl.grad(v))) * dx
+        F = ((psi - psi_n) / dt * v + M * ufl.inner(ufl.grad(mu_flux), ufl.grad(v))) * dx
         F += (mu * w - physics.fprime(psi, x) * w - ufl.inner(ufl.grad(psi), ufl.grad(w))) * dx
     elif formulation == "log_free":
         F = (
             (psi - psi_n) / dt * v
-            + M * ufl.inner(ufl.grad(mu), ufl.grad(v))
+            + M * ufl.inner(ufl.grad(mu_flux), ufl.grad(v))
             + ufl.inner(ufl.grad(psi), ufl.grad(v))
         ) * dx
         F += (mu * w + physics.drive(psi, x) * w - ufl.inner(ufl.grad(psi), ufl.grad(w))) * dx

@@ -278,6 +278,7 @@ class Time:
     dt: float = 0.01
     t_end: float = 10.0
     scheme: str = "backward_euler"
+    theta: float = 0.5  # used by scheme = "theta" (0.5: Crank–Nicolson-like)
     adaptive: bool = False
     dt_min: float = 1e-9
     dt_max: float | None = None
@@ -298,8 +299,17 @@ class Time:
             _positive("time.dt_max", self.dt_max)
             if self.dt_max < self.dt:
                 _fail("time.dt_max", self.dt_max, f"must be at least dt = {self.dt}")
-        if self.scheme != "backward_euler":
-            _fail("time.scheme", self.scheme, 'must be "backward_euler"')
+        if self.scheme not in ("backward_euler", "theta"):
+            _fail("time.scheme", self.scheme, 'must be "backward_euler" or "theta"')
+        _finite("time.theta", self.theta)
+        if not 0.5 <= self.theta <= 1:
+            _fail("time.theta", self.theta, "must lie in [0.5, 1]")
+        if self.scheme == "theta" and self.adaptive:
+            _fail(
+                "time.adaptive",
+                self.adaptive,
+                'the error control is for "backward_euler"; the θ-method takes fixed steps',
+            )
 
 
 @dataclass(frozen=True)

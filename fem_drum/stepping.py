@@ -52,6 +52,7 @@ class Simulation:
         petsc_options: dict | None = None,
         newton: dict | None = None,
         mesh=None,
+        qdeg: int | None = None,
     ):
         self.scene, self.comm = scene, comm
         dom = scene.domain
@@ -75,7 +76,18 @@ class Simulation:
         self.u = fem.Function(self.W, name="u")
         self.psi_n = fem.Function(self.V, name="psi_n")
         self.dt = fem.Constant(self.mesh, float(scene.time.dt))
-        self.forms = mixed_forms(self.u, self.psi_n, self.dt, self.physics, scene.model.formulation)
+        self.mu_n = fem.Function(self._mu_space, name="mu_n")
+        theta = scene.time.theta if scene.time.scheme == "theta" else 1.0
+        self.forms = mixed_forms(
+            self.u,
+            self.psi_n,
+            self.dt,
+            self.physics,
+            scene.model.formulation,
+            qdeg=qdeg,
+            theta=theta,
+            mu_n=self.mu_n,
+        )
         self._F = fem.form(self.forms.residual)
         self._J = fem.form(self.forms.jacobian)
         self._E = fem.form(self.forms.energy)
@@ -138,6 +150,7 @@ class Simulation:
         if self.mpc is not None:
             self.mpc.backsubstitution(self.u)
         self.psi_n.x.array[:] = values
+        self.mu_n.x.array[:] = self.u.x.array[self._mu_map]
         self._last_increment = None
         self.records = [self._record(0.0, 0, 0, 0.0)]
 
@@ -177,6 +190,7 @@ class Simulation:
             self.u.x.array[:] = saved
             return False, result.iterations, result.reason
         self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
+        self.mu_n.x.array[:] = self.u.x.array[self._mu_map]
         self.t += dt
         return True, result.iterations, result.reason
 
@@ -281,6 +295,7 @@ class Simulation:
         if self.mpc is not None:
             self.mpc.backsubstitution(self.u)
         self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
+        self.mu_n.x.array[:] = self.u.x.array[self._mu_map]
         self.t = float(state["t"])
         self._dt_next = float(state["dt_next"])
         self._last_err = float(state["last_err"])
@@ -316,6 +331,7 @@ class Simulation:
         """Return to the state before the last accepted try_step."""
         self.u.x.array[:] = self._saved
         self.psi_n.x.array[:] = self.u.x.array[self._psi_map]
+        self.mu_n.x.array[:] = self.u.x.array[self._mu_map]
         self.t = previous_t
 
     def relax(
