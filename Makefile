@@ -9,7 +9,7 @@ PYTEST  := $(PYTHON) -m pytest -p no:cacheprovider
 # pytest exit code 5 means "no tests collected": treat it as the failure it is.
 CHECK5  := rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-.PHONY: test test-serial test-mpi test-slow demo demos env lint clean
+.PHONY: test test-serial test-mpi test-slow bench demo demos env lint clean
 
 test: test-serial test-mpi
 
@@ -25,6 +25,12 @@ test-mpi: env
 
 test-slow: env
 	$(ENV) $(PYTEST) -m slow tests; $(CHECK5)
+
+# speed/accuracy measurements (minutes); results in out/bench, see docs/performance.md
+bench: env
+	$(ENV) $(PYTHON) benchmarks/work_precision.py --out out/bench
+	$(ENV) mpirun -n $(NPROC) $(PYTHON) benchmarks/work_precision.py --out out/bench --sections scaling
+	$(ENV) $(PYTHON) benchmarks/adaptive_vs_fixed.py
 
 # the main demo: Fig. 4/5 scene to t = 2000 (band break-up), about 1 minute on 2 cores
 demo: env

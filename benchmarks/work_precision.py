@@ -8,9 +8,9 @@ Sections (each writes CSV; together a PNG and a markdown table):
   1d     transient a = 0.03, b = 0.9, R = 4, smooth initial field, error of ψ(t = 10)
          against a P2 reference (h = 0.05, Richardson-extrapolated backward Euler)
   static 1D static profile, error against the BVP
-  2d     the Fig. 4 scene (seed 1, noise lattice 0.5) on L = 32 to t = 100, before the
-         break-up, against P2 on h = 0.25; the explicit FD cost at h = 0.5 to t = 20000
-         is extrapolated from a timed stretch by its step count
+  2d     the Fig. 4 scene (seed 1, noise lattice 0.5) on L = 32 to t = 50, before the
+         break-up, against P1 on h = 0.25 (Richardson in time); the explicit FD cost
+         at h = 0.5 to t = 20000 is extrapolated from a timed stretch by its step count
   scaling  wall time per step for L = 128, 512, 2048 and h = 0.5, 0.25 (this rank count)
   profile  where the time of one 2D Newton step goes
 ``--tiny`` shrinks every section to a smoke test (CI).
@@ -129,6 +129,13 @@ def section_1d(out: Path, tiny: bool):
             f"h={h} dt={dt}",
             *fem_1d(T, h, dt=dt, scheme="theta", theta=0.5),
         )
+    for dt in (0.2, 0.1) if tiny else (0.4, 0.2, 0.1, 0.05):
+        add("P1 h=0.4 fixed dt", f"dt={dt}", *fem_1d(T, 0.4, dt=dt))
+        add(
+            "theta=1/2 h=0.4 fixed dt",
+            f"dt={dt}",
+            *fem_1d(T, 0.4, dt=dt, scheme="theta", theta=0.5),
+        )
     p = fd.Params(R, A, B)
     for dx in [0.4, 0.2] + ([] if tiny else [0.1]):
         n = round(2 * R / dx)
@@ -206,14 +213,18 @@ def run_2d(scene):
 
 
 def section_2d(out: Path, tiny: bool):
-    L, T = (8.0, 2.0) if tiny else (32.0, 100.0)
+    L, T = (8.0, 2.0) if tiny else (32.0, 50.0)
     say(f"2D Fig. 4 scene, L = {L:g}, to t = {T:g}")
-    if tiny:
-        ref_time = dict(dt=0.1)
-    else:
-        ref_time = dict(dt=0.01, adaptive=True, tol=1e-6, rtol=1e-4, dt_max=1.0)
-    _, _, c_ref, p_ref = run_2d(fig4_scene(L, 0.25, T, degree=2, **ref_time))
-    # the reference's P2 nodes include every vertex of the h = 0.5 mesh
+    # reference: h/2, Richardson-extrapolated fixed-step backward Euler (error O(Δt²))
+    dt_ref = 0.1 if tiny else 0.05
+    _, _, c_ref, p_coarse = run_2d(fig4_scene(L, 0.25, T, dt=dt_ref))
+    _, _, _, p_fine = run_2d(fig4_scene(L, 0.25, T, dt=dt_ref / 2))
+    p_ref = 2 * p_fine - p_coarse
+    say(
+        f"  reference: P1 h = 0.25, dt = {dt_ref:g}/{dt_ref / 2:g} Richardson; |fine − coarse| "
+        f"= {np.max(np.abs(p_fine - p_coarse)):.2e}"
+    )
+    # the reference mesh (h/2) contains every vertex of the h = 0.5 mesh
     key = {tuple(k): v for k, v in zip(np.round(c_ref, 6), p_ref)}
     rows = []
     configs = [
@@ -394,36 +405,61 @@ def report(out: Path, rows_1d, rows_static, rows_2d, extra_2d, tiny):
     viz.save(fig, out / "work_precision_1d.png")
     lines = ["| family | configuration | wall [s] | steps | max error |", "|---|---|---|---|---|"]
     lines += [
-        f"| {r['family']} | {r['config']} | {r['wall']:.3f} | {r['steps']} | {r['error']:.2e} |"
+        f"| {r['family']} | {r['config']} | {r['wall']:.3f} | {int(r['steps'])} | "
+        f"{r['error']:.2e} |"
         for r in rows_1d
     ]
-    lines += ["", "| 2D (L = 32, t = 100) | wall [s] | steps | max error |", "|---|---|---|---|"]
+    lines += ["", "| 2D (L = 32, t = 50) | wall [s] | steps | max error |", "|---|---|---|---|"]
     lines += [
-        f"| {r['config']} | {r['wall']:.2f} | {r['steps']} | {r['error']:.2e} |" for r in rows_2d
+        f"| {r['config']} | {r['wall']:.2f} | {int(r['steps'])} | {r['error']:.2e} |"
+        for r in rows_2d
     ]
-    ratios = []
+    # FD: cost interpolated along its Δx series (log-log; flagged when extrapolated);
+    # FEM: the cheapest measured run of each family that reaches the target (no
+    # interpolation, so the ratio is conservative)
     for target in (1e-3, 1e-4):
         fd_cost, fd_x = cost_at(rows_1d, "FD explicit (stable dt)", target)
-        best = min(
-            ((cost_at(rows_1d, f, target), f) for f in families if not f.startswith("FD")),
-            key=lambda c: c[0][0] if np.isfinite(c[0][0]) else np.inf,
+        flag = (
+            " (extrapolated beyond Δx = 0.1 by the FD family's own log-log slope)" if fd_x else ""
         )
-        ratios.append((target, fd_cost, fd_x, best[1], best[0][0], best[0][1]))
-    lines += [
-        "",
-        "| error | FD wall [s] | fastest FEM family | FEM wall [s] | FD / FEM |",
-        "|---|---|---|---|---|",
-    ]
-    for target, fd_cost, fd_x, fam, fem_cost, fem_x in ratios:
-        note = " (FD extrapolated)" if fd_x else ""
-        note += " (FEM extrapolated)" if fem_x else ""
-        lines.append(
-            f"| {target:g} | {fd_cost:.3g} | {fam} | {fem_cost:.3g} | "
-            f"{fd_cost / fem_cost:.0f}{note} |"
-        )
+        lines += [
+            "",
+            f"At max error {target:g}: explicit FD {fd_cost:.3g} s{flag}.",
+            "",
+            "| FEM family | cheapest run reaching it | wall [s] | FD / FEM |",
+            "|---|---|---|---|",
+        ]
+        for fam in families:
+            if fam.startswith("FD"):
+                continue
+            ok = [r for r in rows_1d if r["family"] == fam and r["error"] <= target]
+            if not ok:
+                lines.append(f"| {fam} | — (not reached) | | |")
+                continue
+            best = min(ok, key=lambda r: r["wall"])
+            lines.append(
+                f"| {fam} | {best['config']} (error {best['error']:.2e}) | "
+                f"{best['wall']:.3g} | {fd_cost / best['wall']:.0f} |"
+            )
     (out / "work_precision.md").write_text("\n".join(lines) + "\n")
-    for line in lines[-4:]:
-        say(line)
+    say("\n".join(lines[lines.index("") + 1 :]) if "" in lines else "")
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Rows of a CSV written by an earlier run, numbers as floats."""
+    import csv
+
+    if not path.exists():
+        return []
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for k, v in r.items():
+            try:
+                r[k] = float(v)
+            except ValueError:
+                pass
+    return rows
 
 
 def main():
@@ -446,8 +482,11 @@ def main():
         section_scaling(out, args.tiny)
     if "profile" in args.sections:
         section_profile(out, args.tiny)
-    if rows_1d and rows_2d:
-        report(out, rows_1d, rows_static, rows_2d, extra, args.tiny)
+    if "report" in args.sections or (rows_1d and rows_2d):
+        rows_1d = rows_1d or read_rows(out / "work_precision_1d.csv")
+        rows_2d = rows_2d or read_rows(out / "work_precision_2d.csv")
+        if rows_1d and rows_2d:
+            report(out, rows_1d, rows_static, rows_2d, extra, args.tiny)
 
 
 if __name__ == "__main__":

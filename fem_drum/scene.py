@@ -263,6 +263,16 @@ def lattice_noise(
     return out
 
 
+# Speed/accuracy presets for [time], chosen from the measured frontier
+# (docs/performance.md; Fig. 4 scene, L = 32, error of ψ at t = 1200 in the break-up):
+# "draft" 0.19 (89 steps), "default" 1.0e-2 (1217 steps), "reference" 3.0e-3 (3892).
+ACCURACY_PRESETS = {
+    "draft": {"adaptive": True, "tol": 1e-3, "rtol": 1e-2, "dt_max": 50.0},
+    "default": {"adaptive": True, "tol": 1e-9, "rtol": 1e-2, "dt_max": 50.0},
+    "reference": {"adaptive": True, "tol": 1e-9, "rtol": 3e-3, "dt_max": 5.0},
+}
+
+
 @dataclass(frozen=True)
 class Time:
     """Time stepping: backward Euler from t = 0 to ``t_end`` with step ``dt``.
@@ -273,6 +283,10 @@ class Time:
     ``tol + rtol · max|ψⁿ⁺¹ − ψⁿ|`` (steps above twice that are redone smaller:
     the relative part keeps slow growth and coarsening rates right), between ``dt_min`` and
     ``dt_max``.
+
+    ``accuracy`` names a preset of (adaptive, tol, rtol, dt_max) measured on the
+    speed/accuracy frontier (docs/performance.md): ``"draft"``, ``"default"``,
+    ``"reference"``; values given explicitly in the same section win.
     """
 
     dt: float = 0.01
@@ -284,8 +298,11 @@ class Time:
     dt_max: float | None = None
     tol: float = 1e-3
     rtol: float = 1e-2
+    accuracy: str | None = None
 
     def __post_init__(self):
+        if self.accuracy is not None and self.accuracy not in ACCURACY_PRESETS:
+            _fail("time.accuracy", self.accuracy, f"must be one of {sorted(ACCURACY_PRESETS)}")
         _positive("time.dt", self.dt)
         _positive("time.tol", self.tol)
         _finite("time.rtol", self.rtol, "must be a finite number >= 0")
@@ -315,13 +332,15 @@ class Time:
 @dataclass(frozen=True)
 class Solver:
     """Newton and PETSc settings.  ``petsc`` options get the prefix ``fem_drum_``
-    (default: direct LU with MUMPS); see :mod:`fem_drum.solver`."""
+    (default: direct LU, PETSc's own on one rank for small systems, else MUMPS); see
+    :mod:`fem_drum.solver`."""
 
     petsc: dict = field(default_factory=dict, compare=False)
     stol: float = 1e-10
     atol: float = 1e-12
     max_it: int = 25
     tau: float = 0.99
+    jacobian: str = "once_per_step"  # chord Newton (measured 1.65x faster); or "every_iteration"
 
     def __post_init__(self):
         if not isinstance(self.petsc, dict):
@@ -333,12 +352,20 @@ class Solver:
         _positive("solver.atol", self.atol)
         if isinstance(self.max_it, bool) or not isinstance(self.max_it, int) or self.max_it < 1:
             _fail("solver.max_it", self.max_it, "must be an integer >= 1")
+        if self.jacobian not in ("every_iteration", "once_per_step"):
+            _fail("solver.jacobian", self.jacobian, 'must be "every_iteration" or "once_per_step"')
         _finite("solver.tau", self.tau)
         if not 0 < self.tau < 1:
             _fail("solver.tau", self.tau, "must lie in (0, 1)")
 
     def newton(self) -> dict:
-        return {"stol": self.stol, "atol": self.atol, "max_it": self.max_it, "tau": self.tau}
+        return {
+            "stol": self.stol,
+            "atol": self.atol,
+            "max_it": self.max_it,
+            "tau": self.tau,
+            "jacobian": self.jacobian,
+        }
 
 
 @dataclass(frozen=True)
@@ -402,6 +429,8 @@ class Scene:
             if not isinstance(data.get(key, {}), dict):
                 raise SceneError(f"scene section [{key}] must be a table")
             values = dict(data.get(key, {}))
+            if key == "time" and values.get("accuracy") in ACCURACY_PRESETS:
+                values = {**ACCURACY_PRESETS[values["accuracy"]], **values}
             known = {f.name for f in dataclasses.fields(sub)} - {"function"}
             unknown = set(values) - known
             if unknown:

@@ -1,10 +1,11 @@
 """Newton's method on PETSc objects, with iterates kept inside (−1, 1).
 
-Each iteration solves J δ = F with a PETSc KSP (options prefix ``fem_drum_``; default
-direct LU with MUMPS) and updates u ← u − α δ, where α ≤ 1 is the largest step that
-keeps every ψ degree of freedom a fixed fraction (τ) of its distance away from ±1
-("fraction to the boundary").  ψ therefore never reaches ±1, where artanh and the
-free energy are singular.  The iteration stops when ‖δ‖∞ < stol with a full step,
+Each iteration solves J δ = F with a PETSc KSP (options prefix ``fem_drum_``;
+default direct LU: PETSc's own on one rank up to SERIAL_LU_LIMIT unknowns, else
+MUMPS) and updates u ← u − α δ, where α ≤ 1 is the largest step that keeps every ψ
+degree of freedom a fixed fraction (τ) of its distance away from ±1 ("fraction to
+the boundary").  ψ therefore never reaches ±1, where artanh and the free energy are
+singular.  The iteration stops when ‖δ‖∞ < stol with a full step,
 or ‖F‖₂ < atol; it fails (and says why) on a non-finite residual, a linear solver
 failure, a vanishing step length or too many iterations.
 """
@@ -24,6 +25,9 @@ DEFAULT_PETSC_OPTIONS = {
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
 }
+# On one rank and for small systems PETSc's own sparse LU (nested dissection) has less
+# set-up per factorisation than MUMPS: half the cost of a 1D step (docs/performance.md).
+SERIAL_LU_LIMIT = 50_000
 PREFIX = "fem_drum_"
 
 
@@ -122,11 +126,17 @@ class NewtonSolver:
         atol: float = 1e-12,
         max_it: int = 25,
         tau: float = 0.99,
+        jacobian: str = "once_per_step",
     ):
         self.assembler, self.comm = assembler, comm
         self.bounded = np.asarray(bounded, dtype=np.int64)
         self.use_bounds = comm.allreduce(self.bounded.size, op=MPI.SUM) > 0
         self.stol, self.atol, self.max_it, self.tau = stol, atol, max_it, tau
+        if jacobian not in ("every_iteration", "once_per_step"):
+            raise ValueError(f"jacobian = {jacobian!r}: 'every_iteration' or 'once_per_step'")
+        # "once_per_step": chord Newton — J assembled and factorised at the first
+        # iteration of a step only, later iterations reuse the factors
+        self.reuse_jacobian = jacobian == "once_per_step"
         # precedence: options already in the PETSc database (command line,
         # PETSC_OPTIONS) > the scene's [solver.petsc] > fem-drum's defaults; the
         # scene's and the defaults are removed again once the KSP has read them
@@ -134,8 +144,10 @@ class NewtonSolver:
         temporary = []
         scene_opts = {k.lstrip("-"): v for k, v in (petsc_options or {}).items()}
         chosen = set(scene_opts) | {k for k in ("ksp_type", "pc_type") if opts.hasName(PREFIX + k)}
-        # the MUMPS default only applies when nobody chose a solver
-        defaults = {} if chosen & {"ksp_type", "pc_type"} else DEFAULT_PETSC_OPTIONS
+        # the LU defaults only apply when nobody chose a solver
+        defaults = {} if chosen & {"ksp_type", "pc_type"} else dict(DEFAULT_PETSC_OPTIONS)
+        if defaults and comm.size == 1 and assembler.A.getSize()[0] <= SERIAL_LU_LIMIT:
+            defaults["pc_factor_mat_solver_type"] = "petsc"
         for key, value in {**defaults, **scene_opts}.items():
             key = key.lstrip("-")
             if not opts.hasName(PREFIX + key):
@@ -172,7 +184,8 @@ class NewtonSolver:
                 return NewtonResult(False, it, rnorm, "non-finite residual")
             if rnorm < self.atol:
                 return NewtonResult(True, it - 1, rnorm, "residual below atol")
-            asm.jacobian()
+            if it == 1 or not self.reuse_jacobian:
+                asm.jacobian()
             self.ksp.solve(b, asm.du)
             if self.ksp.getConvergedReason() < 0:
                 reason = self.ksp.getConvergedReason()

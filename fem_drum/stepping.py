@@ -132,20 +132,15 @@ class Simulation:
         return out
 
     def set_initial(self, f):
-        """ψ ← interpolant of f(x); μ ← f′(ψ) as the first Newton guess."""
+        """ψ ← interpolant of f(x); μ ← its L² projection of f′(ψ) − ∇²ψ (consistent,
+        which the θ-method needs at its first step and Newton likes as a guess)."""
         tmp = fem.Function(self.V)
         tmp.interpolate(f)
         values = tmp.x.array
         if np.any(np.abs(values) >= 1):
             raise ValueError("initial ψ must lie strictly inside (-1, 1)")
         self.u.x.array[self._psi_map] = values
-        x = self.V.tabulate_dof_coordinates()[:, 0]
-        s = self.physics.drive(values, x)
-        if self.scene.model.formulation == "artanh":
-            s = np.arctanh(values) - s
-        else:
-            s = -s
-        self.u.x.array[self._mu_map] = s
+        self.u.x.array[self._mu_map] = self._consistent_mu(tmp).x.array
         self.u.x.scatter_forward()
         if self.mpc is not None:
             self.mpc.backsubstitution(self.u)
@@ -153,6 +148,29 @@ class Simulation:
         self.mu_n.x.array[:] = self.u.x.array[self._mu_map]
         self._last_increment = None
         self.records = [self._record(0.0, 0, 0, 0.0)]
+
+    def _consistent_mu(self, psi0: fem.Function) -> fem.Function:
+        import ufl
+        from dolfinx.fem.petsc import LinearProblem
+
+        Vmu, dx = self._mu_space, self.forms.dx
+        m, w = ufl.TrialFunction(Vmu), ufl.TestFunction(Vmu)
+        x = ufl.SpatialCoordinate(self.mesh)[0]
+        if self.scene.model.formulation == "artanh":
+            local = self.physics.fprime(psi0, x)
+        else:
+            local = -self.physics.drive(psi0, x)
+        rhs = (local * w + ufl.inner(ufl.grad(psi0), ufl.grad(w))) * dx
+        lu = "mumps" if self.comm.size > 1 else "petsc"
+        problem = LinearProblem(
+            m * w * dx,
+            rhs,
+            bcs=[],
+            petsc_options={"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": lu},
+        )
+        mu0 = problem.solve()
+        problem.solver.destroy()
+        return mu0
 
     # ------------------------------------------------------------- diagnostics
     def mass(self) -> float:

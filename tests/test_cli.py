@@ -159,7 +159,7 @@ def test_solver_failure_exits_1_and_keeps_the_last_state(tmp_path):
 def test_petsc_options_reach_the_solver(tmp_path):
     scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\nt_end = 0.05\n")
     proc = fem_drum("run", scene, "-o", tmp_path / "o", "-fem_drum_ksp_view")
-    assert proc.returncode == 0 and "type: gmres" not in proc.stdout and "mumps" in proc.stdout
+    assert proc.returncode == 0 and "type: preonly" in proc.stdout and "type: lu" in proc.stdout
     proc = fem_drum(
         "run",
         scene,
@@ -276,7 +276,11 @@ def test_an_exception_on_one_rank_aborts_the_whole_mpi_job():
         "MPI.COMM_WORLD.barrier()\n"
     )
     start = time.perf_counter()
-    proc = subprocess.run(["mpirun", "-n", "2", sys.executable, "-c", code],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        ["mpirun", "-n", "2", sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode != 0 and "rank 0 fails" in proc.stderr
     assert time.perf_counter() - start < 60  # no rank is left waiting in the barrier

@@ -232,3 +232,43 @@ def test_p2_steady_state_converges_at_third_order_or_better(comm):
         errors.append(np.max(np.abs(psi - bvp(x))))
     assert np.all(observed_orders(errors) > 2.8), errors
     assert errors[-1] < 1e-6
+
+
+def test_theta_method_converges_and_conserves(comm):
+    """θ = 1/2 (the DOLFINx Cahn–Hilliard demo's scheme) converges to the same solution
+    and conserves mass.  It is not L-stable: mesh modes with Δt·λ ≫ 1 (λ ~ 16/h⁴) are
+    not damped but flip sign each step, so at these Δt the error falls only about
+    linearly (measured orders 0.8, 1.2) — the reason backward Euler is the default."""
+
+    def run(dt, scheme):
+        scene = Scene(
+            domain=Domain(R=R, h=0.2),
+            model=Model(a=0.03, b=B),
+            initial=Initial(function=smooth_initial),
+            time=Time(dt=dt, t_end=1.0, scheme=scheme),
+        )
+        sim = Simulation(scene, comm)
+        sim.advance(1.0)
+        return sim.profile()[1], sim.history()
+
+    be1, _ = run(2e-4, "backward_euler")
+    be2, _ = run(1e-4, "backward_euler")
+    ref = 2 * be2 - be1
+    errors = []
+    for dt in (0.04, 0.02, 0.01):
+        psi, hist = run(dt, "theta")
+        errors.append(np.max(np.abs(psi - ref)))
+        assert np.ptp(hist["mass"]) < 1e-12
+    orders = observed_orders(errors)
+    assert np.all(orders > 0.5) and errors[-1] < 1e-3, (errors, orders)
+
+
+def test_accuracy_presets_fill_time_and_explicit_values_win():
+    from fem_drum.scene import ACCURACY_PRESETS
+
+    scene = Scene.from_dict({"time": {"accuracy": "draft"}})
+    assert scene.time.adaptive and scene.time.tol == ACCURACY_PRESETS["draft"]["tol"]
+    scene = Scene.from_dict({"time": {"accuracy": "reference", "dt_max": 1.0}})
+    assert scene.time.rtol == ACCURACY_PRESETS["reference"]["rtol"] and scene.time.dt_max == 1.0
+    with pytest.raises(SceneError, match="time.accuracy"):
+        Scene.from_dict({"time": {"accuracy": "best"}})

@@ -1,0 +1,42 @@
+"""Smoke tests of the benchmark scripts on tiny sizes (the real runs: make bench)."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_work_precision_tiny(tmp_path):
+    out = tmp_path / "bench"
+    subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "benchmarks" / "work_precision.py"),
+            "--tiny",
+            "--out",
+            str(out),
+        ],
+        check=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    for name in (
+        "work_precision_1d.csv",
+        "work_precision_2d.csv",
+        "static_1d.csv",
+        "scaling_n1.csv",
+        "profile_step.csv",
+        "work_precision.md",
+        "work_precision_1d.png",
+    ):
+        assert (out / name).stat().st_size > 100, name
+    with open(out / "work_precision_1d.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    families = {r["family"] for r in rows}
+    assert any(f.startswith("FD") for f in families) and any("theta" in f for f in families)
+    assert all(0 < float(r["error"]) < 0.1 for r in rows)
+    table = (out / "work_precision.md").read_text()
+    assert "FD / FEM" in table
