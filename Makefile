@@ -9,7 +9,7 @@ PYTEST  := $(PYTHON) -m pytest -p no:cacheprovider
 # pytest exit code 5 means "no tests collected": treat it as the failure it is.
 CHECK5  := rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-.PHONY: test test-serial test-mpi test-slow bench demo demos env lint clean
+.PHONY: test test-serial test-mpi bench demo demos env lint clean
 
 test: test-serial test-mpi
 
@@ -22,9 +22,6 @@ test-serial: env
 
 test-mpi: env
 	$(ENV) timeout 900 mpirun -n $(NPROC) $(PYTEST) -m "mpi and not slow" tests; $(CHECK5)
-
-test-slow: env
-	$(ENV) $(PYTEST) -m slow tests; $(CHECK5)
 
 # speed/accuracy measurements (minutes); results in out/bench, see docs/performance.md
 bench: env
