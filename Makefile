@@ -29,7 +29,7 @@ bench: env
 	$(ENV) mpirun -n $(NPROC) $(PYTHON) benchmarks/work_precision.py --out out/bench --sections scaling
 	$(ENV) $(PYTHON) benchmarks/adaptive_vs_fixed.py
 
-# the main demo: Fig. 4/5 scene to t = 2000 (band break-up), about 1 minute on 2 cores
+# the main demo: Fig. 4/5 scene to t = 2000 (band break-up), about 30 s on 2 cores
 demo: env
 	$(ENV) mpirun -n $(NPROC) $(PYTHON) demos/axial_bands.py --out out/axial
 
