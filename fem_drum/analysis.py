@@ -43,3 +43,67 @@ def band_count(profile: np.ndarray) -> int:
     if s.all() or not s.any():
         return 0
     return int(np.count_nonzero(s & ~np.roll(s, 1)))
+
+
+def axial_line(x: np.ndarray, y: np.ndarray, grid: np.ndarray, x0: float) -> np.ndarray:
+    """ψ(x0, y) along the axis, linearly interpolated between the lattice columns
+    around x0 (exact on a column).  ``grid`` is (nx, ny) as from :func:`to_grid`,
+    which gathers the field from every rank first."""
+    if not x[0] - 1e-12 <= x0 <= x[-1] + 1e-12:
+        raise ValueError(f"x0 = {x0} is outside the drum [{x[0]}, {x[-1]}]")
+    i = int(np.clip(np.searchsorted(x, x0) - 1, 0, len(x) - 2))
+    w = (x0 - x[i]) / (x[i + 1] - x[i])
+    w = float(np.clip(w, 0.0, 1.0))
+    return (1 - w) * grid[i] + w * grid[i + 1]
+
+
+def domain_lengths(y: np.ndarray, profile: np.ndarray, L: float) -> np.ndarray:
+    """Lengths of the S-rich (ψ > 0) intervals of a periodic axial profile.
+
+    ``y`` runs over [0, L) or [0, L] (a repeated end point is dropped); domain ends
+    are the linearly interpolated zeros of ψ, and a domain crossing y = L ↔ 0 is one
+    domain.  An all-S-rich line gives [L], an all-G-rich line no domain.
+    """
+    y, p = np.asarray(y, float), np.asarray(profile, float)
+    if np.isclose(y[-1] - y[0], L):
+        y, p = y[:-1], p[:-1]
+    pos = p > 0
+    if pos.all():
+        return np.array([float(L)])
+    if not pos.any():
+        return np.array([])
+    n = len(p)
+    ups, downs = [], []  # zero crossings going up (domain starts) and down (ends)
+    for j in range(n):
+        k = (j + 1) % n
+        if pos[j] != pos[k]:
+            y_next = y[k] if k else L + y[0]
+            t = p[j] / (p[j] - p[k])
+            (ups if pos[k] else downs).append(y[j] + t * (y_next - y[j]))
+    ups, downs = np.array(ups), np.array(downs)
+    lengths = []
+    for start in ups:
+        later = downs[downs > start]
+        end = later.min() if later.size else downs.min() + L
+        lengths.append(end - start)
+    return np.array(lengths)
+
+
+def mean_domain_length(y, profile, L) -> float:
+    """The paper's L_y(t): the mean length of S-rich domains along one axial line."""
+    lengths = domain_lengths(y, profile, L)
+    return float(lengths.mean()) if lengths.size else float("nan")
+
+
+def structure_factor(profile: np.ndarray, L: float):
+    """S(k) = |Σ (ψ − ψ̄) e^{−iky}|² / N at k = 2πm/L, m ≥ 1, for a periodic profile
+    sampled uniformly on [0, L) (a repeated end point is dropped), and the length
+    2π/k₁ from its first moment k₁ = Σ k S / Σ S."""
+    p = np.asarray(profile, float)
+    if p.size > 2 and np.isclose(p[0], p[-1]) and p.size % 2 == 1:
+        p = p[:-1]
+    f = np.fft.rfft(p - p.mean())
+    S = np.abs(f[1:]) ** 2 / p.size
+    k = 2 * np.pi * np.arange(1, f.size) / L
+    k1 = float((k * S).sum() / S.sum()) if S.sum() > 0 else float("nan")
+    return k, S, 2 * np.pi / k1 if k1 == k1 else float("nan")
