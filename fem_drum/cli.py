@@ -3,6 +3,7 @@
     fem-drum run SCENE [-o OUT] [--set section.key=value ...] [--overwrite] [PETSc options]
     fem-drum run --restart OUT [SCENE] [--set ...]
     fem-drum show SCENE [--set ...]
+    fem-drum plot OUT
     fem-drum reference static --a 0.03 [--b 0.9 --R 4] [-o profile.csv]
     fem-drum reference fd SCENE [-o OUT]
     fem-drum info
@@ -93,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print the resolved scene, its equation and size")
     show.add_argument("scene")
     show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+
+    plot = sub.add_parser("plot", help="figures of a run folder (into OUT/figures)")
+    plot.add_argument("folder")
 
     ref = sub.add_parser("reference", help="the NumPy/SciPy reference solvers")
     refsub = ref.add_subparsers(dest="which", required=True)
@@ -271,6 +275,22 @@ def _cmd_reference(args) -> int:
     return EXIT_OK
 
 
+def _cmd_plot(args) -> int:
+    from mpi4py import MPI
+
+    from fem_drum.runner import OutputFolderError
+
+    folder = Path(args.folder)
+    if not (folder / "timeseries.csv").exists() and not (folder / "fields.xdmf").exists():
+        raise OutputFolderError(f"{folder} holds no run (no timeseries.csv, no fields.xdmf)")
+    if MPI.COMM_WORLD.rank == 0:
+        from fem_drum import viz
+
+        for path in viz.plot_run(folder):
+            print(f"wrote {path}")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
@@ -291,6 +311,8 @@ def main(argv=None) -> int:
             return _cmd_show(args)
         if args.command == "reference":
             return _cmd_reference(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
     except (SceneError, MeshFileError, UnstableStepError) as exc:
         from mpi4py import MPI
 

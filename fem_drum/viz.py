@@ -70,3 +70,103 @@ def axial_profiles_figure(y, profiles, positions, times):
     axes[0].legend(fontsize=7, ncol=len(times), loc="upper right")
     axes[-1].set_xlabel("y")
     return fig
+
+
+def read_fields(folder):
+    """(times, points (n, gdim), {name: [values per time]}) from a run's fields.xdmf."""
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    import h5py
+
+    folder = Path(folder)
+    root = ET.parse(folder / "fields.xdmf").getroot()
+    times = [float(e.get("Value")) for e in root.iter("Time")]
+    with h5py.File(folder / "fields.h5", "r") as h5:
+        points = np.asarray(h5["Mesh/geometry"])
+        fields = {
+            name: [np.asarray(h5[f"Function/{name}/{k}"]).ravel() for k in range(len(times))]
+            for name in ("psi", "mu")
+        }
+    return times, points, fields
+
+
+def read_timeseries(folder) -> dict[str, np.ndarray]:
+    import csv
+    from pathlib import Path
+
+    with open(Path(folder) / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def plot_run(folder) -> list:
+    """Figures of a run folder into folder/figures: time series (free energy, mass
+    drift, Δt, Newton iterations); for 2D runs the Fig. 4 frames, the Fig. 5 axial
+    profiles and a kymograph of ψ(0, y, t) at the output times; for 1D runs the
+    radial profiles.  Returns the paths written."""
+    from pathlib import Path
+
+    from fem_drum.analysis import axial_line, to_grid
+
+    folder = Path(folder)
+    out = folder / "figures"
+    out.mkdir(exist_ok=True)
+    written = []
+    if (folder / "timeseries.csv").exists():
+        ts = read_timeseries(folder)
+        fig, axes = plt.subplots(2, 2, figsize=(9, 6), constrained_layout=True)
+        t = np.maximum(ts["t"], 1e-12)
+        axes[0, 0].semilogx(t[1:], ts["energy"][1:])
+        axes[0, 0].set_ylabel("free energy F")
+        axes[0, 1].semilogx(t[1:], np.abs(ts["mass"][1:] - ts["mass"][0]) + 1e-300)
+        axes[0, 1].set_yscale("log")
+        axes[0, 1].set_ylabel("|mass − mass(0)|")
+        axes[1, 0].loglog(t[1:], ts["dt"][1:])
+        axes[1, 0].set_ylabel("Δt")
+        axes[1, 1].semilogx(t[1:], ts["newton_its"][1:], ".", ms=2)
+        axes[1, 1].set_ylabel("Newton iterations")
+        for ax in axes.ravel():
+            ax.set_xlabel("t")
+        save(fig, out / "timeseries.png")
+        written.append(out / "timeseries.png")
+    if not (folder / "fields.xdmf").exists():
+        return written
+    times, points, fields = read_fields(folder)
+    if points.shape[1] == 1 or np.allclose(points[:, 1:], 0.0):
+        fig, ax = radial_figure("ψ(x) at the output times")
+        order = np.argsort(points[:, 0])
+        for color, t, psi in zip(colors(len(times)), times, fields["psi"]):
+            ax.plot(points[order, 0], psi[order], color=color, label=f"t = {t:g}")
+        ax.legend(fontsize=8)
+        save(fig, out / "profiles.png")
+        return written + [out / "profiles.png"]
+    R = float(points[:, 0].max())
+    L = float(points[:, 1].max())
+    grids = []
+    for psi in fields["psi"]:
+        x, y, g = to_grid(points, psi, R, L)
+        grids.append(g)
+    fig, _ = frames_figure(grids, times, x, y)
+    save(fig, out / "frames.png")
+    positions = [0.0, R / 2, R]
+    profiles = {(x0, t): axial_line(x, y, g, x0) for x0 in positions for t, g in zip(times, grids)}
+    save(axial_profiles_figure(y, profiles, positions, times), out / "axial_profiles.png")
+    fig, ax = plt.subplots(figsize=(8, 0.5 + 0.3 * len(times)), constrained_layout=True)
+    kymo = np.array([axial_line(x, y, g, 0.0) for g in grids])
+    ax.imshow(
+        kymo,
+        aspect="auto",
+        origin="lower",
+        cmap="RdBu_r",
+        vmin=-1,
+        vmax=1,
+        extent=[y[0], y[-1], -0.5, len(times) - 0.5],
+        interpolation="nearest",
+    )
+    ax.set_yticks(range(len(times)), [f"{t:g}" for t in times], fontsize=7)
+    ax.set_xlabel("y")
+    ax.set_ylabel("t (output times)")
+    ax.set_title("ψ(0, y, t)", fontsize=9)
+    save(fig, out / "kymograph.png")
+    return written + [out / "frames.png", out / "axial_profiles.png", out / "kymograph.png"]

@@ -284,3 +284,13 @@ def test_an_exception_on_one_rank_aborts_the_whole_mpi_job():
     )
     assert proc.returncode != 0 and "rank 0 fails" in proc.stderr
     assert time.perf_counter() - start < 60  # no rank is left waiting in the barrier
+
+
+def test_plot_renders_a_2d_run(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", SMALL_2D.format(t_end=30.0, times=[0.0, 20.0]))
+    out = tmp_path / "run"
+    fem_drum("run", scene, "-o", out, check=True)
+    proc = fem_drum("plot", out, check=True)
+    for name in ("timeseries", "frames", "axial_profiles", "kymograph"):
+        assert (out / "figures" / f"{name}.png").stat().st_size > 5_000, proc.stdout
+    assert fem_drum("plot", tmp_path / "empty").returncode == 2
