@@ -365,7 +365,7 @@ class Simulation:
         Stops when max |ψⁿ⁺¹ − ψⁿ| < tol.  Backward Euler with a very large step is
         Newton's method for the stationary problem with the mass constraint built in.
         """
-        step = dt0
+        step, change = dt0, np.inf
         for _ in range(max_steps):
             before = self.u.x.array[self._psi_owned].copy()
             ok, its, reason = self.try_step(step)
