@@ -4,6 +4,7 @@
     fem-drum run --restart OUT [SCENE] [--set ...]
     fem-drum show SCENE [--set ...]
     fem-drum plot OUT
+    fem-drum ensemble SCENE --runs 10 [--jobs 2] -o OUT
     fem-drum reference static --a 0.03 [--b 0.9 --R 4] [-o profile.csv]
     fem-drum reference fd SCENE [-o OUT]
     fem-drum info
@@ -94,6 +95,13 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print the resolved scene, its equation and size")
     show.add_argument("scene")
     show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+
+    ens = sub.add_parser("ensemble", help="independent seeds of a scene, and L_y(t)")
+    ens.add_argument("scene")
+    ens.add_argument("--runs", type=int, default=10)
+    ens.add_argument("--jobs", type=int, default=1, help="runs at a time (processes)")
+    ens.add_argument("-o", "--out", required=True, help="folder for run-00, run-01, …")
+    ens.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
 
     plot = sub.add_parser("plot", help="figures of a run folder (into OUT/figures)")
     plot.add_argument("folder")
@@ -275,6 +283,28 @@ def _cmd_reference(args) -> int:
     return EXIT_OK
 
 
+def _cmd_ensemble(args) -> int:
+    from mpi4py import MPI
+
+    from fem_drum.ensemble import coarsening, run_ensemble
+    from fem_drum.io import write_columns
+
+    if MPI.COMM_WORLD.size > 1:
+        from fem_drum.scene import SceneError
+
+        raise SceneError("fem-drum ensemble starts its runs itself: run it without mpirun")
+    _load(args.scene, args.set)  # bad input fails here, before any run starts
+    folders = run_ensemble(args.scene, args.out, args.runs, args.jobs, args.set)
+    t, positions, mean, sem, _ = coarsening(folders)
+    cols = {"t": t}
+    for j, x0 in enumerate(positions):
+        cols[f"Ly_x{x0:g}"] = mean[:, j]
+        cols[f"sem_x{x0:g}"] = sem[:, j]
+    write_columns(Path(args.out) / "coarsening.csv", cols)
+    print(f"L_y(t) of {len(folders)} runs written to {Path(args.out) / 'coarsening.csv'}")
+    return EXIT_OK
+
+
 def _cmd_plot(args) -> int:
     from mpi4py import MPI
 
@@ -313,6 +343,8 @@ def main(argv=None) -> int:
             return _cmd_reference(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if args.command == "ensemble":
+            return _cmd_ensemble(args)
     except (SceneError, MeshFileError, UnstableStepError) as exc:
         from mpi4py import MPI
 

@@ -294,3 +294,27 @@ def test_plot_renders_a_2d_run(tmp_path):
     for name in ("timeseries", "frames", "axial_profiles", "kymograph"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 5_000, proc.stdout
     assert fem_drum("plot", tmp_path / "empty").returncode == 2
+
+
+def test_ensemble_runs_seeds_and_keeps_finished_runs(tmp_path):
+    scene = write_scene(tmp_path / "s.toml", SMALL_2D.format(t_end=30.0, times=[20.0, 30.0]))
+    out = tmp_path / "ens"
+    proc = fem_drum("ensemble", scene, "--runs", 2, "--jobs", 2, "-o", out, check=True)
+    assert "run-01: started (seed 6)" in proc.stdout  # seeds 5, 6
+    with open(out / "coarsening.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["t"]) for r in rows] == [20.0, 30.0] and "Ly_x4" in rows[0]
+    a, b = (final_field(out / f"run-{i:02d}")[1] for i in (0, 1))
+    assert np.max(np.abs(a - b)) > 1e-3  # different seeds, different fields
+    again = fem_drum("ensemble", scene, "--runs", 2, "-o", out, check=True)
+    assert again.stdout.count("finished, kept") == 2
+
+
+def test_fit_laws_recovers_a_logarithm():
+    from fem_drum.ensemble import fit_laws
+
+    t = np.geomspace(1e3, 2e4, 8)
+    fits = fit_laws(t, 3.0 + 2.0 * np.log(t))
+    (A, B), _, rms = fits["log"]
+    assert abs(A - 3.0) < 1e-6 and abs(B - 2.0) < 1e-6 and rms < 1e-6
+    assert fits["power"][2] > rms
