@@ -91,12 +91,15 @@ def main(argv=None):
             (C, n), (dC, dn), rms_pow = fits["power"]
             ax.plot(tt, A + B * np.log(tt), "-", color=color, lw=1)
             ax.plot(tt, C * tt**n, ":", color=color, lw=1)
-            better = "logarithmic" if rms_log < rms_pow else "power"
+            if abs(rms_log - rms_pow) < 0.1 * min(rms_log, rms_pow):
+                better = "the two are indistinguishable (RMS within 10 %)"
+            else:
+                better = ("logarithmic" if rms_log < rms_pow else "power") + " fits better"
             lines.append(
                 f"x = {x0:g}: log  L = {A:.2f} + {B:.2f}(±{dB:.2f}) ln t, rms {rms_log:.3f}; "
-                f"power L = {C:.2f} t^{n:.3f}(±{dn:.3f}), rms {rms_pow:.3f} → {better} "
-                "fits better"
+                f"power L = {C:.2f} t^{n:.3f}(±{dn:.3f}), rms {rms_pow:.3f} → {better}"
             )
+    ax.set_xlim(0.8 * t.min(), 1.25 * t.max())
     ax.legend(fontsize=8, title="— log law, ··· power law", title_fontsize=7)
     viz.save(fig, out / "fig6_coarsening.png")
     (out / "fits.txt").write_text("\n".join(lines) + "\n")
