@@ -124,6 +124,7 @@ class Model:
     artanh (chemical-potential) form or the equivalent log-free form of eq. (13).
     Dimensional scenes give the diffusion constant ``D`` and interface constant ``K``
     (both or neither); :meth:`Scene.dimensionless` then applies the rescaling (20).
+    ``a < 0`` is allowed as a formal reversed drive (G-rich centre).
     """
 
     a: float = 0.03
@@ -146,8 +147,6 @@ class Model:
             _positive("model.D", self.D)
             _positive("model.K", self.K)
         _finite("model.a", self.a)
-        if self.a < 0:
-            _fail("model.a", self.a, "must be >= 0 (a is proportional to the rotation rate)")
         _finite("model.b", self.b)
         if self.c is not None:
             _finite("model.c", self.c)

@@ -192,7 +192,7 @@ def test_fd_stability_limit_is_sharp():
         (lambda: Domain(R=4.0, h=0.0), "domain.h"),
         (lambda: Domain(R=4.0, h=8.0), "domain.h"),
         (lambda: Domain(degree=3), "domain.degree"),
-        (lambda: Model(a=-0.1), "model.a"),
+        (lambda: Model(a=float("inf")), "model.a"),
         (lambda: Model(b=float("nan")), "model.b"),
         (lambda: Model(formulation="quartic"), "model.formulation"),
         (lambda: Initial(mean=1.0), "initial.mean"),
