@@ -204,6 +204,14 @@ class Simulation:
         self._saved = saved
         self.dt.value = dt
         result = self.solver.solve()
+        if not result.converged and self.solver.reuse_jacobian:
+            # chord Newton can stall where full Newton still converges: try that first
+            self.u.x.array[:] = saved
+            self.solver.reuse_jacobian = False
+            try:
+                result = self.solver.solve()
+            finally:
+                self.solver.reuse_jacobian = True
         if not result.converged:
             self.u.x.array[:] = saved
             return False, result.iterations, result.reason
@@ -272,7 +280,7 @@ class Simulation:
                 grown = max(tcfg.dt_min, min(step * factor, dt_cap))
                 # a step shortened to land on t_target says nothing about the next one
                 h = max(grown, h) if clipped and not rejected else grown
-            elif rejected:
+            elif h < nominal and not clipped:  # after rejections, double back to dt
                 h = min(step * 2, nominal)
             if dt is None:
                 self._dt_next = h

@@ -272,3 +272,20 @@ def test_accuracy_presets_fill_time_and_explicit_values_win():
     assert scene.time.rtol == ACCURACY_PRESETS["reference"]["rtol"] and scene.time.dt_max == 1.0
     with pytest.raises(SceneError, match="time.accuracy"):
         Scene.from_dict({"time": {"accuracy": "best"}})
+
+
+def test_fixed_steps_grow_back_after_rejections(comm):
+    """Off-critical mixture (mean −0.9): Newton rejects a few early steps; the step
+    must double back to the scene's dt, not stay at the reduced size."""
+    scene = Scene(
+        domain=Domain(R=R, h=0.1),
+        model=Model(a=0.03, b=B),
+        initial=Initial(mean=-0.9, amplitude=0.05, seed=3),
+        time=Time(dt=0.01),
+    )
+    sim = Simulation(scene, comm)
+    sim.advance(10.0)
+    hist = sim.history()
+    assert hist["rejected"].sum() >= 1  # the case does exercise the rejection path
+    assert len(hist["t"]) - 1 < 1.1 * 10.0 / 0.01
+    assert np.ptp(hist["mass"]) < 1e-12
