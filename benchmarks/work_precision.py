@@ -37,6 +37,11 @@ R, A, B = 4.0, 0.03, 0.9
 COMM = MPI.COMM_WORLD
 
 
+def columns(rows: list[dict]) -> dict:
+    """A list of equal-keyed rows as CSV columns."""
+    return {k: [r[k] for r in rows] for k in rows[0]}
+
+
 def say(*args):
     if COMM.rank == 0:
         print(*args, flush=True)
@@ -145,7 +150,7 @@ def section_1d(out: Path, tiny: bool):
         wall = time.perf_counter() - start
         steps = int(np.ceil(T / (0.9 * fd.stability_limit(p, dx))))
         add("FD explicit (stable dt)", f"dx={dx}", wall, 0.0, steps, x, psi)
-    write_columns(out / "work_precision_1d.csv", {k: [r[k] for r in rows] for k in rows[0]}, COMM)
+    write_columns(out / "work_precision_1d.csv", columns(rows), COMM)
     return rows
 
 
@@ -187,7 +192,7 @@ def section_static(out: Path, tiny: bool):
                 rows.append(dict(a=a, degree=degree, h=h, wall=wall, error=err))
                 say(f"  a = {a:<5g} P{degree} h = {h:<5g} {wall:6.3f} s  error {err:.2e}")
                 sim.close()
-    write_columns(out / "static_1d.csv", {k: [r[k] for r in rows] for k in rows[0]}, COMM)
+    write_columns(out / "static_1d.csv", columns(rows), COMM)
     return rows
 
 
@@ -272,7 +277,7 @@ def section_2d(out: Path, tiny: bool):
             f"  FEM default to t = 20000 (L = 128, {COMM.size} rank(s)): {wall:.1f} s, "
             f"{steps} steps; FD / FEM = {fd_20000 / wall:.0f}"
         )
-    write_columns(out / "work_precision_2d.csv", {k: [r[k] for r in rows] for k in rows[0]}, COMM)
+    write_columns(out / "work_precision_2d.csv", columns(rows), COMM)
     return rows, dict(fd_dt=dt, fd_per_step=per_step, fd_20000=fd_20000, fem_20000=fem_20000)
 
 
@@ -325,9 +330,7 @@ def section_scaling(out: Path, tiny: bool):
         if sel.sum() >= 2:
             k = np.polyfit(np.log(d[sel]), np.log(w[sel]), 1)[0]
             say(f"  h = {h}: cost per step ~ unknowns^{k:.2f}")
-    write_columns(
-        out / f"scaling_n{COMM.size}.csv", {k: [r[k] for r in rows] for k in rows[0]}, COMM
-    )
+    write_columns(out / f"scaling_n{COMM.size}.csv", columns(rows), COMM)
     return rows
 
 
@@ -379,7 +382,7 @@ def section_profile(out: Path, tiny: bool):
     rows.append(dict(part="python and the rest", ms=other * 1e3, share=other / total))
     for r in rows:
         say(f"  {r['part']:22s} {r['ms']:8.1f} ms  {100 * r['share']:5.1f} %")
-    write_columns(out / "profile_step.csv", {k: [r[k] for r in rows] for k in rows[0]}, COMM)
+    write_columns(out / "profile_step.csv", columns(rows), COMM)
     solver.ksp = solver.ksp._ksp
     sim.close()
     return rows

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fem_drum import viz
-from fem_drum.ensemble import coarsening, fit_laws, run_ensemble
+from fem_drum.ensemble import coarsening, coarsening_table, fit_laws, run_ensemble
 from fem_drum.io import write_columns
 
 SCENE = """# written by demos/coarsening.py
@@ -62,11 +62,7 @@ def main(argv=None):
     folders = run_ensemble(scene, out, args.runs, args.jobs)
     t, positions, mean, sem, _ = coarsening(folders)
     wall = time.perf_counter() - start
-    cols = {"t": t}
-    for j, x0 in enumerate(positions):
-        cols[f"Ly_x{x0:g}"] = mean[:, j]
-        cols[f"sem_x{x0:g}"] = sem[:, j]
-    write_columns(out / "fig6_coarsening.csv", cols)
+    write_columns(out / "fig6_coarsening.csv", coarsening_table(t, positions, mean, sem))
     late = t >= 2000.0
     lines = []
     fig, ax = viz.radial_figure(

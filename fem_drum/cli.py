@@ -286,7 +286,7 @@ def _cmd_reference(args) -> int:
 def _cmd_ensemble(args) -> int:
     from mpi4py import MPI
 
-    from fem_drum.ensemble import coarsening, run_ensemble
+    from fem_drum.ensemble import coarsening, coarsening_table, run_ensemble
     from fem_drum.io import write_columns
 
     if MPI.COMM_WORLD.size > 1:
@@ -296,11 +296,7 @@ def _cmd_ensemble(args) -> int:
     _load(args.scene, args.set)  # bad input fails here, before any run starts
     folders = run_ensemble(args.scene, args.out, args.runs, args.jobs, args.set)
     t, positions, mean, sem, _ = coarsening(folders)
-    cols = {"t": t}
-    for j, x0 in enumerate(positions):
-        cols[f"Ly_x{x0:g}"] = mean[:, j]
-        cols[f"sem_x{x0:g}"] = sem[:, j]
-    write_columns(Path(args.out) / "coarsening.csv", cols)
+    write_columns(Path(args.out) / "coarsening.csv", coarsening_table(t, positions, mean, sem))
     print(f"L_y(t) of {len(folders)} runs written to {Path(args.out) / 'coarsening.csv'}")
     return EXIT_OK
 

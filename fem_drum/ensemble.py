@@ -106,6 +106,15 @@ def coarsening(folders, positions=None):
     return np.array(times), xs, mean, sem, data
 
 
+def coarsening_table(t, positions, mean, sem) -> dict:
+    """Columns t, Ly_x<x0>, sem_x<x0> of :func:`coarsening`'s result, for CSV."""
+    cols = {"t": t}
+    for j, x0 in enumerate(positions):
+        cols[f"Ly_x{x0:g}"] = mean[:, j]
+        cols[f"sem_x{x0:g}"] = sem[:, j]
+    return cols
+
+
 def fit_laws(t, Ly, sem=None):
     """Least-squares fits of L = A + B ln t and L = C tⁿ (weights 1/sem² if given).
 

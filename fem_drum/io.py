@@ -118,11 +118,10 @@ class FieldWriter:
         cell_coords = all_coords[cell_dofs]  # (cells, vertices per cell, gdim)
         gathered = comm.gather((cell_coords, self._dof_coords), root=0)
         self.times: list[float] = []
-        self._cell_type = (
-            {1: "Polyline", 2: None}[tdim]
-            if tdim == 1
-            else ("Triangle" if cell_dofs.shape[1] == 3 else "Quadrilateral")
-        )
+        if tdim == 1:
+            self._cell_type = "Polyline"
+        else:
+            self._cell_type = "Triangle" if cell_dofs.shape[1] == 3 else "Quadrilateral"
         if comm.rank == 0:
             cc = np.concatenate([g[0] for g in gathered])
             nv = cc.shape[1]

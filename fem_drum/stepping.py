@@ -391,15 +391,10 @@ class Simulation:
         raise StepFailure(f"no steady state within {max_steps} steps (last change {change:.3g})")
 
     def profile(self) -> tuple[np.ndarray, np.ndarray]:
-        """(x, ψ) of every ψ degree of freedom, gathered on all ranks, sorted by x.
-
-        For 1D scenes; see :func:`fem_drum.analysis.gather_dofs` for 2D."""
-        coords = self.V.tabulate_dof_coordinates()[self._psi_owned_V, 0]
-        vals = self.u.x.array[self._psi_owned]
-        xs = np.concatenate(self.comm.allgather(coords))
-        ps = np.concatenate(self.comm.allgather(vals))
-        order = np.argsort(xs, kind="stable")
-        return xs[order], ps[order]
+        """(x, ψ) of every ψ degree of freedom, gathered on all ranks, sorted by x:
+        :meth:`gather` for 1D scenes."""
+        coords, values = self.gather()
+        return coords[:, 0], values
 
     def gather(self, field: str = "psi") -> tuple[np.ndarray, np.ndarray]:
         """Coordinates (n, gdim) and values of every owned ψ (or μ) degree of freedom,
