@@ -11,6 +11,7 @@ wider at the centre than at the walls.
 
 Writes into --out (default out/axial): fields.xdmf/.h5 (ψ and μ for ParaView, at the
 frame times), timeseries.csv (every step), fig4_frames.png/.csv (ψ > 0 black),
+fig4_frames_mesh.png (the same frames rendered by VTK on the mesh, from fields.xdmf),
 fig5_axial_profiles.png/.csv (ψ(x, y) vs y at x = 0, R/2, R).
 """
 
@@ -130,6 +131,10 @@ def main(argv=None):
             "psi": np.concatenate([grids[t].ravel() for t in frames]),
         }
         write_columns(out / "fig4_frames.csv", cols, comm)
+        try:  # the same frames rendered by VTK on the finite-element mesh, from the XDMF
+            viz.render_frames(out, out / "fig4_frames_mesh.png", times=frames)
+        except (ImportError, viz.RenderingUnavailable) as exc:
+            log(comm, f"fig4_frames_mesh.png not rendered: {exc}")
 
         positions = [0.0, R / 2, R]
         cols = {"y": y}
@@ -142,7 +147,7 @@ def main(argv=None):
         write_columns(out / "fig5_axial_profiles.csv", cols, comm)
         fig = viz.axial_profiles_figure(y, profiles, positions, profile_times)
         viz.save(fig, out / "fig5_axial_profiles.png")
-    log(comm, f"wrote {out}/fields.xdmf, fig4_frames.png, fig5_axial_profiles.png and CSVs")
+    log(comm, f"wrote {out}/fields.xdmf, fig4_frames(_mesh).png, fig5_axial_profiles.png, CSVs")
     sim.close()
     return sim
 

@@ -131,7 +131,7 @@ class FieldWriter:
             uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
             self._keys = uniq
             self.points = uniq * self._scale
-            self.cells = inverse.reshape(-1, nv)
+            self.cells = inverse.reshape(-1, nv).astype(np.int64)
             if self._cell_type == "Quadrilateral":  # DOLFINx order -> XDMF (counter-clockwise)
                 self.cells = self.cells[:, [0, 1, 3, 2]]
             self._index = [self._lookup(g[1]) for g in gathered]
@@ -221,6 +221,8 @@ class FieldWriter:
         npts, gdim = self.points.shape
         ncells, nv = self.cells.shape
         geom = "XY"
+        # without Precision, XDMF readers (ParaView) take Float data as 4-byte
+        F64 = 'NumberType="Float" Precision="8"'
         lines = [
             '<?xml version="1.0"?>',
             '<Xdmf Version="3.0">',
@@ -234,28 +236,28 @@ class FieldWriter:
                 f'        <Topology TopologyType="{self._cell_type}" NumberOfElements="{ncells}"'
                 + (' NodesPerElement="2"' if self._cell_type == "Polyline" else "")
                 + ">",
-                f'          <DataItem Dimensions="{ncells} {nv}" NumberType="Int" '
+                f'          <DataItem Dimensions="{ncells} {nv}" NumberType="Int" Precision="8" '
                 f'Format="HDF">{h5}:/Mesh/topology</DataItem>',
                 "        </Topology>",
             ]
             if gdim == 1:
                 lines += [
                     '        <Geometry GeometryType="XYZ">',
-                    f'          <DataItem Dimensions="{npts} 3" Format="HDF">'
+                    f'          <DataItem Dimensions="{npts} 3" {F64} Format="HDF">'
                     f"{h5}:/Mesh/geometry3</DataItem>",
                     "        </Geometry>",
                 ]
             else:
                 lines += [
                     f'        <Geometry GeometryType="{geom}">',
-                    f'          <DataItem Dimensions="{npts} {gdim}" Format="HDF">'
+                    f'          <DataItem Dimensions="{npts} {gdim}" {F64} Format="HDF">'
                     f"{h5}:/Mesh/geometry</DataItem>",
                     "        </Geometry>",
                 ]
             for name in ("psi", "mu"):
                 lines += [
                     f'        <Attribute Name="{name}" AttributeType="Scalar" Center="Node">',
-                    f'          <DataItem Dimensions="{npts} 1" Format="HDF">'
+                    f'          <DataItem Dimensions="{npts} 1" {F64} Format="HDF">'
                     f"{h5}:/Function/{name}/{k}</DataItem>",
                     "        </Attribute>",
                 ]

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -70,6 +76,99 @@ def axial_profiles_figure(y, profiles, positions, times):
     axes[0].legend(fontsize=7, ncol=len(times), loc="upper right")
     axes[-1].set_xlabel("y")
     return fig
+
+
+class RenderingUnavailable(RuntimeError):
+    """No way to render with VTK here (no display, no Xvfb, no off-screen VTK)."""
+
+
+@contextlib.contextmanager
+def offscreen_display():
+    """A display for VTK's off-screen rendering.
+
+    VTK builds with an X/GLX window (Debian's) need an X server even off screen: when
+    DISPLAY is unset, a private Xvfb is started for the duration of the block (on a
+    display number it chooses itself, so concurrent renders do not collide)."""
+    if os.environ.get("DISPLAY") or os.environ.get("PYVISTA_OFF_SCREEN_BACKEND"):
+        yield
+        return
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        raise RenderingUnavailable(
+            "no DISPLAY and no Xvfb: install xvfb (Debian package) or run under xvfb-run"
+        )
+    read, write = os.pipe()
+    proc = subprocess.Popen(
+        [xvfb, "-displayfd", str(write), "-screen", "0", "1920x1200x24", "-nolisten", "tcp"],
+        pass_fds=(write,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    os.close(write)
+    try:
+        with os.fdopen(read) as fh:
+            number = fh.readline().strip()
+        if not number:
+            raise RenderingUnavailable(f"Xvfb exited (code {proc.poll()}) before opening a display")
+        os.environ["DISPLAY"] = f":{number}"
+        yield
+    finally:
+        os.environ.pop("DISPLAY", None)
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def render_frames(folder, path, times=None, width: int = 1600) -> list[float]:
+    """Fig. 4 frames rendered with pyvista (VTK) from the run's fields: one strip
+    per output time, the axis y across, x up, ψ > 0 (S-rich) black, on the finite-element
+    mesh itself (no resampling).  Returns the times drawn."""
+    # The arrays are read with h5py rather than VTK's XDMF reader, which is collective
+    # under MPI (it would wait for ranks that do not render).
+    import h5py
+    import pyvista as pv
+
+    available, points, fields = read_fields(folder)
+    times = available if times is None else [t for t in available if t in set(times)]
+    if not times:
+        raise ValueError(f"{folder}/fields.xdmf holds none of the requested times")
+    if points.shape[1] == 1 or np.ptp(points[:, 1]) == 0.0:
+        raise ValueError(f"{folder} is a radial (1D) run: there are no axial frames")
+    with h5py.File(Path(folder) / "fields.h5", "r") as h5:
+        cells = np.asarray(h5["Mesh/topology"])
+    kind = pv.CellType.TRIANGLE if cells.shape[1] == 3 else pv.CellType.QUAD
+    swapped = np.column_stack([points[:, 1], points[:, 0], np.zeros(len(points))])
+    meshes = []
+    for t in times:
+        mesh = pv.UnstructuredGrid({kind: cells}, swapped)
+        mesh.point_data["psi"] = fields["psi"][available.index(t)]
+        meshes.append(mesh)
+    xmin, xmax, ymin, ymax = meshes[0].bounds[:4]
+    strip = max(40, int(round(width * (ymax - ymin) / (xmax - xmin))))
+    with offscreen_display():
+        plotter = pv.Plotter(
+            off_screen=True, shape=(len(times), 1), window_size=(width, (strip + 30) * len(times))
+        )
+        for k, (t, mesh) in enumerate(zip(times, meshes)):
+            plotter.subplot(k, 0)
+            plotter.add_mesh(
+                mesh,
+                scalars="psi",
+                cmap=["white", "black"],  # two colours split at ψ = 0, interpolated in cells
+                clim=(-1, 1),
+                show_scalar_bar=False,
+                interpolate_before_map=True,
+                lighting=False,
+            )
+            plotter.add_mesh(mesh.extract_feature_edges(), color="gray", line_width=1)
+            plotter.add_text(f"t = {t:g}", position="upper_left", font_size=8, color="red")
+            plotter.set_background("white")
+            plotter.view_xy()
+            plotter.enable_parallel_projection()
+            plotter.reset_camera(bounds=mesh.bounds)
+            plotter.camera.parallel_scale = 0.5 * (ymax - ymin) * 1.25
+        plotter.screenshot(str(path))
+        plotter.close()
+    return times
 
 
 def read_fields(folder):
@@ -147,8 +246,18 @@ def plot_run(folder) -> list:
     for psi in fields["psi"]:
         x, y, g = to_grid(points, psi, R, L)
         grids.append(g)
-    fig, _ = frames_figure(grids, times, x, y)
-    save(fig, out / "frames.png")
+    try:
+        render_frames(folder, out / "frames.png")
+    except (ImportError, RenderingUnavailable) as exc:
+        import sys
+
+        print(
+            f"fem-drum plot: pyvista rendering unavailable ({exc}); frames drawn with "
+            "matplotlib from the resampled field",
+            file=sys.stderr,
+        )
+        fig, _ = frames_figure(grids, times, x, y)
+        save(fig, out / "frames.png")
     positions = [0.0, R / 2, R]
     profiles = {(x0, t): axial_line(x, y, g, x0) for x0 in positions for t, g in zip(times, grids)}
     save(axial_profiles_figure(y, profiles, positions, times), out / "axial_profiles.png")

@@ -293,6 +293,7 @@ def test_plot_renders_a_2d_run(tmp_path):
     proc = fem_drum("plot", out, check=True)
     for name in ("timeseries", "frames", "axial_profiles", "kymograph"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 5_000, proc.stdout
+    assert "rendering unavailable" not in proc.stderr  # frames come from pyvista here
     assert fem_drum("plot", tmp_path / "empty").returncode == 2
 
 

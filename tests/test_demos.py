@@ -44,6 +44,7 @@ def test_axial_demo_short(tmp_path):
     for name in ("fig4_frames", "fig5_axial_profiles"):
         assert (out / f"{name}.png").stat().st_size > 5_000
         assert (out / f"{name}.csv").stat().st_size > 1_000
+    assert (out / "fig4_frames_mesh.png").stat().st_size > 5_000  # rendered by VTK
     assert (out / "fields.xdmf").exists() and (out / "fields.h5").stat().st_size > 10_000
     with open(out / "fig5_axial_profiles.csv") as fh:
         header = next(csv.reader(fh))
