@@ -29,6 +29,8 @@ DEFAULT_PETSC_OPTIONS = {
 # set-up per factorisation than MUMPS: half the cost of a 1D step (docs/performance.md).
 SERIAL_LU_LIMIT = 50_000
 PREFIX = "fem_drum_"
+# largest change of w = artanh ψ per Newton iteration in the entropy-variable update
+W_CAP = 4.0
 
 
 @dataclass
@@ -62,9 +64,11 @@ class PlainAssembler:
         self.A.assemble()
         return self.A
 
-    def update(self, alpha: float):
-        """u ← u − α δ on owned dofs, then refresh ghosts."""
+    def update(self, alpha: float, adjust=None):
+        """u ← u − α δ on owned dofs, ``adjust(u.x.array)`` if given, then refresh ghosts."""
         self.u.x.petsc_vec.axpy(-alpha, self.du)
+        if adjust is not None:
+            adjust(self.u.x.array)
         self.u.x.scatter_forward()
 
     def destroy(self):
@@ -98,8 +102,10 @@ class MPCAssembler:
         self._mpc_mod.assemble_matrix(self.J_form, self.mpc, bcs=[], A=self.A)
         return self.A
 
-    def update(self, alpha: float):
+    def update(self, alpha: float, adjust=None):
         self.u.x.petsc_vec.axpy(-alpha, self.du)
+        if adjust is not None:
+            adjust(self.u.x.array)
         self.u.x.scatter_forward()
         self.mpc.backsubstitution(self.u)
 
@@ -127,6 +133,7 @@ class NewtonSolver:
         max_it: int = 25,
         tau: float = 0.99,
         jacobian: str = "once_per_step",
+        bound_update: str = "entropy",
     ):
         self.assembler, self.comm = assembler, comm
         self.bounded = np.asarray(bounded, dtype=np.int64)
@@ -137,6 +144,11 @@ class NewtonSolver:
         # "once_per_step": chord Newton — J assembled and factorised at the first
         # iteration of a step only, later iterations reuse the factors
         self.reuse_jacobian = jacobian == "once_per_step"
+        if bound_update not in ("entropy", "fraction_to_boundary"):
+            raise ValueError(
+                f"bound_update = {bound_update!r}: 'entropy' or 'fraction_to_boundary'"
+            )
+        self.bound_update = bound_update
         # precedence: options already in the PETSc database (command line,
         # PETSC_OPTIONS) > the scene's [solver.petsc] > fem-drum's defaults; the
         # scene's and the defaults are removed again once the KSP has read them
@@ -195,16 +207,55 @@ class NewtonSolver:
             if not np.isfinite(dnorm):
                 return NewtonResult(False, it, rnorm, "non-finite Newton update")
             # ψ dofs are the same local indices in the owned part of u and δ
-            alpha = 1.0
+            alpha, adjust = 1.0, None
             if self.use_bounds:
                 alpha = self.step_length(u_arr[self.bounded], delta[self.bounded])
+                if alpha < 1.0 and self.bound_update == "entropy":
+                    alpha, adjust = 1.0, self._entropy_update(u_arr, delta)
             if alpha < 1e-10:
                 return NewtonResult(False, it, rnorm, "step length vanished at the ±1 bound")
-            asm.update(alpha)
-            if alpha == 1.0 and dnorm < self.stol:
+            asm.update(alpha, adjust)
+            if self.use_bounds:
+                reason = self._saturated(u_arr)
+                if reason:
+                    return NewtonResult(False, it, rnorm, reason)
+            if alpha == 1.0 and adjust is None and dnorm < self.stol:
                 return NewtonResult(True, it, rnorm, "update below stol")
         return NewtonResult(
             False, self.max_it, rnorm, f"no convergence in {self.max_it} iterations"
+        )
+
+    def _entropy_update(self, u_arr: np.ndarray, delta: np.ndarray):
+        """The ψ part of the Newton step taken in w = artanh ψ instead of ψ.
+
+        δw = δψ / (1 − ψ²) is the same step to first order; ψ ← tanh(artanh ψ − δw)
+        cannot leave (−1, 1), and each degree of freedom moves by its own amount, where
+        the fraction-to-the-boundary rule would shorten the whole step for the one
+        closest to ±1.  |δw| is capped at W_CAP per iteration (a factor e^(2 W_CAP) in
+        the distance to ±1).  Used only for iterations whose full ψ step would cross
+        the bound; near convergence the steps are the plain linear ones, so the mass
+        equation is met as exactly as with a plain Newton step.
+        """
+        psi = u_arr[self.bounded].copy()
+        dw = np.clip(delta[self.bounded] / ((1.0 - psi) * (1.0 + psi)), -W_CAP, W_CAP)
+        new = np.tanh(np.arctanh(psi) - dw)
+
+        def adjust(arr):
+            arr[self.bounded] = new
+
+        return adjust
+
+    def _saturated(self, u_arr: np.ndarray) -> str:
+        """A reason when some ψ has reached ±1 in double precision (all ranks)."""
+        psi = u_arr[self.bounded]
+        hit = int(np.count_nonzero(np.abs(psi) >= 1.0))
+        hit = self.comm.allreduce(hit, op=MPI.SUM)
+        if not hit:
+            return ""
+        return (
+            f"ψ reached ±1 to double precision at {hit} degree(s) of freedom: the state "
+            "the drive pushes towards lies closer to ±1 than 1e-16 (artanh is infinite "
+            "there); a smaller a·R² or |b| keeps it representable"
         )
 
     def destroy(self):
