@@ -1,4 +1,12 @@
-"""Post-processing: fields on the structured (x, y) lattice, axial profiles, bands."""
+"""Post-processing: fields on the structured (x, y) lattice, axial profiles, bands.
+
+"S-rich" means ψ above a ``threshold``: 0 by default — the point holds more S than G
+— or, for an unequal mixture (mean ψ ≠ 0), the mean ψ — the point holds more S than
+the mixture as a whole, which is what an axial band of S is when S is the majority
+(ψ > 0 nearly everywhere) or the minority (ψ < 0 nearly everywhere).  For the
+paper's equal mixture the two coincide.  :func:`fem_drum.ensemble.coarsening` uses the
+mean (the scene's ``initial.mean``) unless told otherwise.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +16,8 @@ import numpy as np
 def to_grid(coords: np.ndarray, values: np.ndarray, R: float, L: float, shape=None):
     """Arrange gathered dof values (see Simulation.gather) on the (x, y) lattice.
 
-    Returns (x (nx,), y (ny,), ψ (nx, ny)) with y ∈ [0, L]; dofs of a structured mesh
+    Returns (x (nx,), y (ny,), ψ (nx, ny)) with y ∈ [0, L]; R is the surface's radial
+    half-width (√(R² − d²) for a drum filled to depth d); dofs of a structured mesh
     land exactly on lattice points.  For an unstructured mesh (or P2) pass ``shape``
     to interpolate linearly onto a lattice of that size.
     """
@@ -36,10 +45,10 @@ def axial_profile(x: np.ndarray, grid: np.ndarray, x0: float) -> tuple[float, np
     return float(x[i]), grid[i]
 
 
-def band_count(profile: np.ndarray) -> int:
-    """Number of S-rich (ψ > 0) intervals along a periodic axial profile whose last
-    point repeats the first; 0 when the line is all S-rich or all G-rich."""
-    s = profile[:-1] > 0
+def band_count(profile: np.ndarray, threshold: float = 0.0) -> int:
+    """Number of S-rich (ψ > threshold) intervals along a periodic axial profile whose
+    last point repeats the first; 0 when the line is all S-rich or all G-rich."""
+    s = profile[:-1] > threshold
     if s.all() or not s.any():
         return 0
     return int(np.count_nonzero(s & ~np.roll(s, 1)))
@@ -57,14 +66,17 @@ def axial_line(x: np.ndarray, y: np.ndarray, grid: np.ndarray, x0: float) -> np.
     return (1 - w) * grid[i] + w * grid[i + 1]
 
 
-def domain_lengths(y: np.ndarray, profile: np.ndarray, L: float) -> np.ndarray:
-    """Lengths of the S-rich (ψ > 0) intervals of a periodic axial profile.
+def domain_lengths(
+    y: np.ndarray, profile: np.ndarray, L: float, threshold: float = 0.0
+) -> np.ndarray:
+    """Lengths of the S-rich (ψ > threshold) intervals of a periodic axial profile.
 
     ``y`` runs over [0, L) or [0, L] (a repeated end point is dropped); domain ends
-    are the linearly interpolated zeros of ψ, and a domain crossing y = L ↔ 0 is one
-    domain.  An all-S-rich line gives [L], an all-G-rich line no domain.
+    are the linearly interpolated crossings of ψ = threshold, and a domain crossing
+    y = L ↔ 0 is one domain.  An all-S-rich line gives [L], an all-G-rich line no
+    domain.
     """
-    y, p = np.asarray(y, float), np.asarray(profile, float)
+    y, p = np.asarray(y, float), np.asarray(profile, float) - threshold
     if np.isclose(y[-1] - y[0], L):
         y, p = y[:-1], p[:-1]
     pos = p > 0
@@ -89,9 +101,10 @@ def domain_lengths(y: np.ndarray, profile: np.ndarray, L: float) -> np.ndarray:
     return np.array(lengths)
 
 
-def mean_domain_length(y, profile, L) -> float:
-    """The paper's L_y(t): the mean length of S-rich domains along one axial line."""
-    lengths = domain_lengths(y, profile, L)
+def mean_domain_length(y, profile, L, threshold: float = 0.0) -> float:
+    """The paper's L_y(t): the mean length of S-rich (ψ > threshold) domains along one
+    axial line."""
+    lengths = domain_lengths(y, profile, L, threshold)
     return float(lengths.mean()) if lengths.size else float("nan")
 
 

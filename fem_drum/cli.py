@@ -3,9 +3,11 @@
     fem-drum run SCENE [-o OUT] [--set section.key=value ...] [--overwrite] [PETSc options]
     fem-drum run --restart OUT [SCENE] [--set ...]
     fem-drum show SCENE [--set ...]
+    fem-drum rotate SCENE --factor 2 [-o NEW.toml]
     fem-drum plot OUT
     fem-drum ensemble SCENE --runs 10 [--jobs 2] -o OUT
-    fem-drum reference static --a 0.03 [--b 0.9 --R 4] [-o profile.csv]
+    fem-drum reference static --a 0.03 [--b 0.9 --R 4 --mean 0 --depth 0 --asymmetry 0]
+                              [-o profile.csv]
     fem-drum reference fd SCENE [-o OUT]
     fem-drum info
 
@@ -96,12 +98,29 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("scene")
     show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
 
+    rot = sub.add_parser(
+        "rotate",
+        help="the scene at another rotation rate (a ∝ ω, b independent of ω; eq. 21)",
+    )
+    rot.add_argument("scene")
+    rot.add_argument(
+        "--factor", type=float, required=True, help="new rotation rate / old rotation rate"
+    )
+    rot.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    rot.add_argument("-o", "--out", help="write the new scene here (default: print it)")
+
     ens = sub.add_parser("ensemble", help="independent seeds of a scene, and L_y(t)")
     ens.add_argument("scene")
     ens.add_argument("--runs", type=int, default=10)
     ens.add_argument("--jobs", type=int, default=1, help="runs at a time (processes)")
     ens.add_argument("-o", "--out", required=True, help="folder for run-00, run-01, …")
     ens.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ens.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="S-rich means psi above this (default: the scene's initial.mean)",
+    )
 
     plot = sub.add_parser("plot", help="figures of a run folder (into OUT/figures)")
     plot.add_argument("folder")
@@ -112,6 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     static.add_argument("--a", type=float, required=True)
     static.add_argument("--b", type=float, default=0.9)
     static.add_argument("--R", type=float, default=4.0)
+    static.add_argument("--c", type=float, default=None, help="default: c = a")
+    static.add_argument("--mean", type=float, default=0.0, help="mean ψ (default 0)")
+    static.add_argument(
+        "--depth", type=float, default=0.0, help="free surface's distance from the axis"
+    )
+    static.add_argument("--asymmetry", type=float, default=0.0, help="g of the term g x")
     static.add_argument("--points", type=int, default=401)
     static.add_argument("-o", "--out", help="CSV file (default: print to stdout)")
     fdp = refsub.add_parser("fd", help="explicit finite differences for a scene (1D or 2D)")
@@ -166,7 +191,7 @@ def _cmd_show(args) -> int:
 
     scene = _load(args.scene, args.set)
     work = scene.dimensionless()
-    physics = Physics.from_scene(work.model, work.domain.R)
+    physics = Physics.from_scene(work.model, work.domain)
     msh = build_mesh(work.domain, MPI.COMM_WORLD)
     import basix.ufl
     from dolfinx import fem
@@ -177,12 +202,24 @@ def _cmd_show(args) -> int:
     cells = msh.topology.index_map(msh.topology.dim).size_global
     if MPI.COMM_WORLD.rank == 0:
         print(scene.to_toml())
-        if scene.model.D is not None:
-            print("# dimensionless (eq. 20):\n" + work.to_toml())
+        if scene.units is not None:
+            u = scene.units
+            print("# in the paper's units (eq. 20):\n" + work.to_toml())
+            print(
+                f"units: length {u.length}, time {u.time}; one dimensionless length = "
+                f"{u.length_scale:.6g} {u.length}, one dimensionless time = "
+                f"{u.time_scale:.6g} {u.time}; run folders are written in {u.length}, {u.time}"
+            )
         print(f"equation: {physics.equation()}")
         print(f"active terms: {', '.join(physics.terms())}")
         d = work.domain
-        where = f"[-{d.R:g}, {d.R:g}]" + ("" if d.L is None else f" x [0, {d.L:g}) periodic in y")
+        lo, hi = physics.interval
+        where = f"[{lo:g}, {hi:g}]" + ("" if d.L is None else f" x [0, {d.L:g}) periodic in y")
+        if d.surface.depth != 0:
+            where += (
+                f" (free surface at depth {d.surface.depth:g} from the axis, "
+                f"filling {d.surface.filling:.4g})"
+            )
         kind = d.mesh_file or ("interval" if d.dim == 1 else f"{d.cell} {d.cells()}")
         print(f"domain: {where}; mesh: {kind}, {cells} cells, h = {d.h:g}")
         print(
@@ -240,11 +277,26 @@ def _cmd_reference(args) -> int:
     if MPI.COMM_WORLD.rank != 0:
         return EXIT_OK
     if args.which == "static":
-        x = np.linspace(-args.R, args.R, args.points)
-        sol = st.solve_static(args.a, args.b, args.R)
+        from fem_drum.scene import FreeSurface, SceneError
+
+        if not abs(args.depth) < args.R:
+            raise SceneError(f"--depth {args.depth}: must lie in (-R, R), R = {args.R}")
+        if not -1 < args.mean < 1:
+            raise SceneError(f"--mean {args.mean}: must lie in (-1, 1)")
+        lo, hi = FreeSurface(args.R, args.depth).interval
+        x = np.linspace(lo, hi, args.points)
+        sol = st.solve_static(
+            args.a, args.b, args.R, args.mean, args.c, depth=args.depth, g=args.asymmetry
+        )
         cols = {"x": x, "bvp": sol(x)}
-        if args.b < 1:
-            cols["analytic"] = st.analytic(x, args.a, args.b, args.R)
+        perturbative = args.mean == 0 and args.asymmetry == 0 and args.c in (None, args.a)
+        if args.b < 1 and perturbative:
+            cols["analytic"] = st.analytic(x, args.a, args.b, args.R, depth=args.depth)
+        elif args.b < 1:
+            print(
+                "no analytic column: a φ₁ + a² φ₂ is for mean 0, c = a and no asymmetry",
+                file=sys.stderr,
+            )
         if args.out:
             write_columns(args.out, cols)
             print(f"static profile (C = {sol.C:.10g}) written to {args.out}")
@@ -255,31 +307,46 @@ def _cmd_reference(args) -> int:
         return EXIT_OK
     scene = _load(args.scene, args.set).dimensionless()
     d, m = scene.domain, scene.model
-    p = fd.Params(d.R, m.a, m.b, m.c, m.d, m.e)
+    X = d.half_width
+    p = fd.Params(d.R, m.a, m.b, m.c, m.d, m.e, depth=d.surface.depth, g=m.asymmetry)
     times = sorted(set(scene.output.times) | {scene.time.t_end})
     if d.dim == 1:
         (nx,) = d.cells()
-        x = fd.grid(d.R, nx)
+        x = fd.grid(X, nx)
         psi0 = scene.initial.evaluate(x[None, :], d)
         if args.dt is not None:
-            fd.check_step(p, args.dt, 2 * d.R / nx)
+            fd.check_step(p, args.dt, 2 * X / nx)
         out = fd.simulate_1d(psi0, p, times, dt=args.dt)
         cols = {"x": x, **{f"psi_t{t:g}": v for t, v in zip(times, out)}}
     else:
         nx, ny = d.cells()
-        x, y = fd.grid(d.R, nx, d.L, ny)
-        X, Y = np.meshgrid(x, y, indexing="ij")
-        psi0 = scene.initial.evaluate(np.vstack([X.ravel(), Y.ravel()]), d).reshape(X.shape)
+        x, y = fd.grid(X, nx, d.L, ny)
+        XX, YY = np.meshgrid(x, y, indexing="ij")
+        psi0 = scene.initial.evaluate(np.vstack([XX.ravel(), YY.ravel()]), d).reshape(XX.shape)
         if args.dt is not None:
-            fd.check_step(p, args.dt, 2 * d.R / nx, d.L / ny)
+            fd.check_step(p, args.dt, 2 * X / nx, d.L / ny)
         out = fd.simulate_2d(psi0, p, d.L, times, dt=args.dt)
         cols = {
-            "x": X.ravel(),
-            "y": Y.ravel(),
+            "x": XX.ravel(),
+            "y": YY.ravel(),
             **{f"psi_t{t:g}": v.ravel() for t, v in zip(times, out)},
         }
     write_columns(args.out, cols)
     print(f"FD reference at t = {times} written to {args.out}")
+    return EXIT_OK
+
+
+def _cmd_rotate(args) -> int:
+    from mpi4py import MPI
+
+    scene = _load(args.scene, args.set).at_rotation_rate(args.factor)
+    text = f"# {args.scene} at {args.factor:g} times the rotation rate\n" + scene.to_toml()
+    if MPI.COMM_WORLD.rank == 0:
+        if args.out:
+            Path(args.out).write_text(text)
+            print(f"scene at {args.factor:g} x the rotation rate written to {args.out}")
+        else:
+            print(text)
     return EXIT_OK
 
 
@@ -295,7 +362,7 @@ def _cmd_ensemble(args) -> int:
         raise SceneError("fem-drum ensemble starts its runs itself: run it without mpirun")
     _load(args.scene, args.set)  # bad input fails here, before any run starts
     folders = run_ensemble(args.scene, args.out, args.runs, args.jobs, args.set)
-    t, positions, mean, sem, _ = coarsening(folders)
+    t, positions, mean, sem, _ = coarsening(folders, threshold=args.threshold)
     write_columns(Path(args.out) / "coarsening.csv", coarsening_table(t, positions, mean, sem))
     print(f"L_y(t) of {len(folders)} runs written to {Path(args.out) / 'coarsening.csv'}")
     return EXIT_OK
@@ -335,6 +402,8 @@ def main(argv=None) -> int:
             return _cmd_run(args)
         if args.command == "show":
             return _cmd_show(args)
+        if args.command == "rotate":
+            return _cmd_rotate(args)
         if args.command == "reference":
             return _cmd_reference(args)
         if args.command == "plot":

@@ -81,8 +81,13 @@ def run_ensemble(scene_path, out, runs: int, jobs: int = 1, overrides=(), printe
     return folders
 
 
-def coarsening(folders, positions=None):
-    """Times and, per position x0, (mean L_y, standard error, per-run values)."""
+def coarsening(folders, positions=None, threshold: float | None = None):
+    """Times and, per position x0, (mean L_y, standard error, per-run values).
+
+    S-rich means ψ > ``threshold``; by default each run's ``initial.mean`` (its
+    scene.toml), i.e. richer in S than the mixture — ψ > 0 for the paper's equal
+    mixture (see :mod:`fem_drum.analysis`).
+    """
     from fem_drum.viz import read_fields
 
     per_run = []
@@ -90,10 +95,13 @@ def coarsening(folders, positions=None):
         times, points, fields = read_fields(folder)
         R, L = float(points[:, 0].max()), float(points[:, 1].max())
         xs = positions or [0.0, R]
+        level = threshold
+        if level is None:
+            level = Scene.from_toml(Path(folder) / "scene.toml").initial.mean
         rows = []
         for psi in fields["psi"]:
             x, y, g = to_grid(points, psi, R, L)
-            rows.append([mean_domain_length(y, axial_line(x, y, g, x0), L) for x0 in xs])
+            rows.append([mean_domain_length(y, axial_line(x, y, g, x0), L, level) for x0 in xs])
         per_run.append(np.array(rows))
     data = np.array(per_run)  # (runs, times, positions)
     mean = np.nanmean(data, axis=0)

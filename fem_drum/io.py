@@ -99,11 +99,24 @@ class FieldWriter:
     rank count appends to the same series.  Rank 0 writes; the HDF5 file is closed and
     the XML replaced atomically after each write, so a killed run leaves a series that
     ParaView opens up to its last write.
+
+    ``length_scale`` and ``mu_scale`` convert the mesh coordinates and μ on writing
+    (a scene in physical units, see :class:`fem_drum.scene.Units`); times are written
+    as given.
     """
 
-    def __init__(self, path, msh, comm: MPI.Comm = MPI.COMM_WORLD, append: bool = False):
+    def __init__(
+        self,
+        path,
+        msh,
+        comm: MPI.Comm = MPI.COMM_WORLD,
+        append: bool = False,
+        length_scale: float = 1.0,
+        mu_scale: float = 1.0,
+    ):
         from dolfinx import fem
 
+        self.length_scale, self.mu_scale = float(length_scale), float(mu_scale)
         self.path, self.comm = Path(path), comm
         self.h5path = self.path.with_suffix(".h5")
         self.space = fem.functionspace(msh, ("Lagrange", 1))
@@ -143,10 +156,15 @@ class FieldWriter:
 
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 with h5py.File(self.h5path, "w") as h5:
-                    h5["Mesh/geometry"] = self.points
+                    h5["Mesh/geometry"] = self._written_points()
                     h5["Mesh/topology"] = self.cells
                 self._write_xml()
         comm.barrier()
+
+    def _written_points(self) -> np.ndarray:
+        if self.length_scale == 1.0:
+            return self.points
+        return self.points * self.length_scale
 
     def _lookup(self, coords):
         keys = np.round(coords / self._scale).astype(np.int64)
@@ -175,6 +193,8 @@ class FieldWriter:
         """Write ψ and μ (any Lagrange degree; interpolated to P1) at time t."""
         psi_v = self._gather_values(psi)
         mu_v = self._gather_values(mu)
+        if self.comm.rank == 0 and self.mu_scale != 1.0:
+            mu_v = mu_v * self.mu_scale
         if self.comm.rank == 0:
             import h5py
 
@@ -266,7 +286,9 @@ class FieldWriter:
 
             with h5py.File(self.h5path, "a") as f:
                 if "Mesh/geometry3" not in f:
-                    f["Mesh/geometry3"] = np.column_stack([self.points[:, 0], np.zeros((npts, 2))])
+                    f["Mesh/geometry3"] = np.column_stack(
+                        [self._written_points()[:, 0], np.zeros((npts, 2))]
+                    )
         tmp = Path(str(self.path) + ".part")
         tmp.write_text("\n".join(lines))
         tmp.replace(self.path)

@@ -1,5 +1,7 @@
-"""Meshes of the drum: the interval [−R, R] (radial problem) and the rectangle
-[−R, R] × [0, L] (axial problem, periodic in y, see :mod:`fem_drum.periodic`)."""
+"""Meshes of the drum's free surface: the interval [−X, X] (radial problem) and the
+rectangle [−X, X] × [0, L] (axial problem, periodic in y, see
+:mod:`fem_drum.periodic`); X = √(R² − d²) from :class:`fem_drum.scene.FreeSurface`
+(X = R half full)."""
 
 from __future__ import annotations
 
@@ -23,10 +25,11 @@ def resolve_mesh_file(name: str) -> Path:
 
 def build_mesh(domain: Domain, comm: MPI.Comm = MPI.COMM_WORLD) -> dmesh.Mesh:
     """A structured mesh of the scene's domain with cell size ≈ domain.h."""
-    R = domain.R
+    lo, hi = domain.surface.interval
+    R = hi
     if domain.dim == 1:
         (nx,) = domain.cells()
-        return dmesh.create_interval(comm, nx, [-R, R])
+        return dmesh.create_interval(comm, nx, [lo, hi])
     if domain.mesh_file is not None:
         from fem_drum.io import read_mesh
 
@@ -37,7 +40,7 @@ def build_mesh(domain: Domain, comm: MPI.Comm = MPI.COMM_WORLD) -> dmesh.Mesh:
     ]
     return dmesh.create_rectangle(
         comm,
-        [[-R, 0.0], [R, domain.L]],
+        [[lo, 0.0], [hi, domain.L]],
         [nx, ny],
         cell_type=cell,
         ghost_mode=dmesh.GhostMode.shared_facet,

@@ -1,17 +1,21 @@
 """The physics of the Puri–Hayakawa model, as UFL expressions.
 
-Dimensionless eq. (16) of the paper with D = K = 1 and q = R² − x²:
+Dimensionless eq. (16) of the paper with D = K = 1 and q = R² − d² − x² on the free
+surface x ∈ [−X, X], X = √(R² − d²) (d: the surface's distance from the axis; both
+from :class:`fem_drum.scene.FreeSurface`):
 
     ∂ψ/∂t = ∇·[(1 − ψ²) ∇μ],
     μ = f′(ψ) − ∇²ψ,   f′(ψ) = artanh ψ − s(ψ, x),
-    s(ψ, x) = a q + (b + c q) ψ + d q ψ² + e q ψ³      (the slope drive).
+    s(ψ, x) = a q + g x + (b + c q) ψ + d q ψ² + e q ψ³      (the slope drive),
 
-The free energy  F[ψ] = ∫ f(ψ) + ½|∇ψ|²  with
-    f(ψ) = ½[(1+ψ)ln(1+ψ) + (1−ψ)ln(1−ψ)] − a q ψ − (b + c q) ψ²/2 − d q ψ³/3 − e q ψ⁴/4
+g the asymmetry of the S-shaped profile (end of Sec. 2.3).  The free energy
+F[ψ] = ∫ f(ψ) + ½|∇ψ|²  with
+    f(ψ) = ½[(1+ψ)ln(1+ψ) + (1−ψ)ln(1−ψ)] − (a q + g x) ψ − (b + c q) ψ²/2
+           − d q ψ³/3 − e q ψ⁴/4
 is non-increasing along solutions, and ∫ψ is conserved (no-flux walls, periodic axis).
 
 Which terms exist is decided here from the scene: a coefficient that is zero is not
-assembled at all (e.g. a = 0: no radial drive; d = e = 0 in the simplified model).
+assembled at all (e.g. a = 0: no radial drive; d = e = g = 0 in the simplified model).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from dataclasses import dataclass
 
 import ufl
 
-from fem_drum.scene import Model
+from fem_drum.scene import Domain, FreeSurface, Model
 
 
 def artanh(psi):
@@ -29,37 +33,60 @@ def artanh(psi):
 
 @dataclass(frozen=True)
 class Physics:
-    """The terms of the model present in a scene, with the drum half-width R."""
+    """The terms of the model present in a scene, on its free surface."""
 
-    R: float
+    surface: FreeSurface
     a: float
     b: float
     c: float
     d: float
     e: float
+    g: float = 0.0  # asymmetry: the term g x of the drive
 
     @classmethod
-    def from_scene(cls, model: Model, R: float) -> Physics:
-        return cls(R=R, a=model.a, b=model.b, c=model.c_value, d=model.d, e=model.e)
+    def from_scene(cls, model: Model, domain: Domain | float) -> Physics:
+        """The physics of ``model`` on ``domain``'s free surface (a bare radius R
+        means a half-full drum of that radius)."""
+        surface = domain.surface if isinstance(domain, Domain) else FreeSurface(float(domain))
+        return cls(
+            surface=surface,
+            a=model.a,
+            b=model.b,
+            c=model.c_value,
+            d=model.d,
+            e=model.e,
+            g=model.asymmetry,
+        )
+
+    @property
+    def R(self) -> float:
+        """The drum's radius."""
+        return self.surface.R
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """The radial interval (−X, X) of the free surface, X = √(R² − d²)."""
+        return self.surface.interval
 
     def q(self, x):
-        """q = R² − x², x the radial coordinate (UFL or NumPy)."""
-        return self.R**2 - x**2
+        """q = R² − d² − x², x the radial coordinate (UFL or NumPy)."""
+        return self.surface.q(x)
 
     def terms(self) -> list[str]:
         """Names of the terms that are assembled (for logs and tests)."""
         names = ["artanh", "gradient"]
-        for name in ("a", "b", "c", "d", "e"):
+        for name in ("a", "b", "c", "d", "e", "g"):
             if getattr(self, name) != 0:
                 names.append(name)
         return names
 
     def equation(self) -> str:
         """The equation solved, with only the active terms (for `fem-drum show`)."""
-        q = f"q = {self.R**2:g} − x²"
         s = []
         if self.a:
             s.append(f"{self.a:g} q")
+        if self.g:
+            s.append(f"{self.g:g} x")
         lin = " + ".join(
             t for t in (f"{self.b:g}" if self.b else "", f"{self.c:g} q" if self.c else "") if t
         )
@@ -73,15 +100,19 @@ class Physics:
         mu = "artanh ψ" + (f" − {drive}" if drive else "") + " − ∇²ψ"
         text = f"∂ψ/∂t = ∇·[(1 − ψ²) ∇μ],  μ = {mu}"
         if any(getattr(self, n) for n in ("a", "c", "d", "e")):
-            text += f",  {q}"
+            text += f",  q = {self.surface.q_text()}"
+        lo, hi = self.interval
+        text += f",  x ∈ [{lo:g}, {hi:g}]"
         return text
 
     def drive(self, psi, x):
-        """s(ψ, x) = a q + (b + c q) ψ + d q ψ² + e q ψ³, zero terms omitted."""
+        """s(ψ, x) = a q + g x + (b + c q) ψ + d q ψ² + e q ψ³, zero terms omitted."""
         q = self.q(x)
         out = 0
         if self.a:
             out = out + self.a * q
+        if self.g:
+            out = out + self.g * x
         if self.b or self.c:
             coeff = (self.b if self.b else 0) + (self.c * q if self.c else 0)
             out = out + coeff * psi
@@ -101,6 +132,8 @@ class Physics:
         f = 0.5 * ((1 + psi) * ufl.ln(1 + psi) + (1 - psi) * ufl.ln(1 - psi))
         if self.a:
             f = f - self.a * q * psi
+        if self.g:
+            f = f - self.g * x * psi
         if self.b or self.c:
             f = f - 0.5 * ((self.b if self.b else 0) + (self.c * q if self.c else 0)) * psi**2
         if self.d:

@@ -6,6 +6,11 @@ the scene's output times, if any) and ``checkpoint.bp`` (adios4dolfinx: the last
 state, at every output time, every ``output.checkpoint_every`` time units and every
 ``output.checkpoint_wall`` seconds).  ``restart=True`` continues a killed or
 finished run in place from its checkpoint, on any number of ranks.
+
+A scene with a ``[units]`` section is solved in the paper's units and written back
+in its own: times (t, dt) and coordinates in ``units.time``/``units.length``, the
+free energy in D·length^dim, μ in units of D; ``run.json`` says which ("units").
+The checkpoint keeps the dimensionless state.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from __future__ import annotations
 import json
 import shutil
 import time as _time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +26,7 @@ from mpi4py import MPI
 
 from fem_drum import __version__
 from fem_drum import io as fio
-from fem_drum.scene import Scene, SceneError
+from fem_drum.scene import Scene, SceneError, Units
 from fem_drum.stepping import Simulation, StepFailure
 
 RUN_FILES = (
@@ -73,11 +78,38 @@ def check_folder(folder: Path, overwrite: bool, restart: bool, comm) -> None:
         raise OutputFolderError(error)
 
 
+class OutputUnits:
+    """How a run's (dimensionless) results are written: identity without units."""
+
+    def __init__(self, units: Units | None, gdim: int):
+        self.units = units
+        self.time = units.time_scale if units else 1.0
+        self.length = units.length_scale if units else 1.0
+        self.energy = units.energy_scale(gdim) if units else 1.0
+        self.mu = units.D if units else 1.0
+        self.suffix = f" {units.time}" if units else ""
+
+    def row(self, record) -> dict:
+        """A time-series row in the output units."""
+        row = asdict(record)
+        if self.units is not None:
+            row["t"] *= self.time
+            row["dt"] *= self.time
+            row["energy"] *= self.energy
+        return row
+
+    def describe(self) -> dict | str:
+        return self.units.describe() if self.units else "dimensionless (paper eq. 21, D = K = 1)"
+
+
 class Progress:
     """Rank-0 progress lines at most every ``every`` seconds, with an ETA."""
 
-    def __init__(self, comm, t0: float, t_end: float, every: float = 10.0, printer=print):
+    def __init__(
+        self, comm, t0: float, t_end: float, every: float = 10.0, printer=print, units=None
+    ):
         self.comm, self.t0, self.t_end, self.every, self.print = comm, t0, t_end, every, printer
+        self.units = units or OutputUnits(None, 1)
         self.start = self.last = _time.perf_counter()
 
     def __call__(self, sim, rec, force=False):
@@ -87,8 +119,9 @@ class Progress:
         self.last = now
         done = max(sim.t - self.t0, 1e-300)
         eta = (now - self.start) / done * (self.t_end - sim.t)
+        k, unit = self.units.time, self.units.suffix
         self.print(
-            f"t = {sim.t:10.4g} / {self.t_end:g}  dt = {rec.dt:8.3g}  "
+            f"t = {sim.t * k:10.4g} / {self.t_end * k:g}{unit}  dt = {rec.dt * k:8.3g}  "
             f"newton {rec.newton_its}  ψ ∈ [{rec.psi_min:+.3f}, {rec.psi_max:+.3f}]  "
             f"wall {now - self.start:7.1f} s  eta {eta:7.0f} s",
             flush=True,
@@ -109,6 +142,7 @@ def run(
     say = printer if comm.rank == 0 else (lambda *a, **k: None)
     check_folder(folder, overwrite, restart, comm)
     work = scene.dimensionless()
+    units = OutputUnits(scene.units, scene.domain.dim)
     checkpoint = fio.find_checkpoint(folder) if restart else None
     # build everything that can fail on bad input before anything is written
     if checkpoint is not None:
@@ -116,7 +150,8 @@ def run(
         sim = Simulation(work, comm, mesh=msh)
         load(sim)
         say(
-            f"restarting from {checkpoint} at t = {sim.t:g} (written on {state['ranks']} "
+            f"restarting from {checkpoint} at t = {sim.t * units.time:g}{units.suffix} "
+            f"(written on {state['ranks']} "
             f"rank(s), continuing on {comm.size})"
         )
         steps_before, rejected_before = int(state["steps"]), int(state.get("rejected", 0))
@@ -134,24 +169,25 @@ def run(
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "scene.toml").write_text(scene.to_toml())
     comm.barrier()
-    _status(folder, comm, "running", sim.t)
+    _status(folder, comm, "running", sim.t, units)
 
     out = work.output
     t_end = work.time.t_end
     series = fio.TimeSeriesWriter(folder / "timeseries.csv", comm, append=checkpoint is not None)
     if checkpoint is not None:
-        fio.truncate_timeseries(folder / "timeseries.csv", sim.t, comm)
+        fio.truncate_timeseries(folder / "timeseries.csv", sim.t * units.time, comm)
     elif comm.rank == 0 and (folder / "timeseries.csv").exists():
         (folder / "timeseries.csv").unlink()  # a restart without a checkpoint starts over
     fields = None
     if out.fields and out.times:
+        scales = {"length_scale": units.length, "mu_scale": units.mu}
         if checkpoint is not None and (folder / "fields.xdmf").exists():
-            fields = fio.FieldWriter(folder / "fields.xdmf", sim.mesh, comm, append=True)
-            fields.truncate(sim.t)
+            fields = fio.FieldWriter(folder / "fields.xdmf", sim.mesh, comm, append=True, **scales)
+            fields.truncate(sim.t * units.time)
         else:
-            fields = fio.FieldWriter(folder / "fields.xdmf", sim.mesh, comm)
+            fields = fio.FieldWriter(folder / "fields.xdmf", sim.mesh, comm, **scales)
     if out.timeseries and checkpoint is None:
-        series.write(sim.records[0])
+        series.write(units.row(sim.records[0]))
     if fields is not None and checkpoint is None and 0.0 in out.times:
         fields.write(0.0, sim.psi, sim.mu)
 
@@ -161,7 +197,7 @@ def run(
         k0 = int(np.floor(sim.t / out.checkpoint_every + 1e-9)) + 1
         targets |= set(np.arange(k0, int(t_end / out.checkpoint_every) + 1) * out.checkpoint_every)
     targets = sorted(t for t in targets if sim.t + eps < t <= t_end + eps)
-    progress = Progress(comm, sim.t, t_end, progress_every, printer)
+    progress = Progress(comm, sim.t, t_end, progress_every, printer, units)
     counters = {"rejected": rejected_before, "steps": steps_before}
     last_ckpt = [_time.perf_counter()]
 
@@ -175,7 +211,7 @@ def run(
         counters["steps"] += 1
         counters["rejected"] += rec.rejected
         if out.timeseries:
-            series.write(rec)
+            series.write(units.row(rec))
         progress(s, rec)
         due = _time.perf_counter() - last_ckpt[0] > out.checkpoint_wall
         if comm.bcast(due, root=0):
@@ -184,34 +220,42 @@ def run(
     start = _time.perf_counter()
     say(
         f"fem-drum {__version__}: {_describe(work, sim)} on {comm.size} rank(s), "
-        f"t = {sim.t:g} → {t_end:g}"
+        f"t = {sim.t * units.time:g} → {t_end * units.time:g}{units.suffix}"
     )
     status = "finished"
     try:
         for target in targets:
             sim.advance(target, callback=on_step)
             if fields is not None and any(abs(target - t) <= eps for t in out.times):
-                fields.write(target, sim.psi, sim.mu)
+                fields.write(target * units.time, sim.psi, sim.mu)
             save()
     except StepFailure as exc:
         status = "failed"
         save()  # the last good state
         say(f"solver failure: {exc}")
         say(
-            f"last good state saved in {folder / fio.CHECKPOINT} (t = {sim.t:g}); "
+            f"last good state saved in {folder / fio.CHECKPOINT} "
+            f"(t = {sim.t * units.time:g}{units.suffix}); "
             f"continue with --restart {folder} after changing the scene"
         )
     finally:
         series.close()
     wall = _time.perf_counter() - start
-    _status(folder, comm, status, sim.t)
+    _status(folder, comm, status, sim.t, units)
     summary = RunSummary(
-        sim.t, counters["steps"], counters["rejected"], wall, comm.size, status, str(folder)
+        sim.t * units.time,
+        counters["steps"],
+        counters["rejected"],
+        wall,
+        comm.size,
+        status,
+        str(folder),
     )
     if sim.records:
         progress(sim, sim.records[-1], force=True)
     say(
-        f"{status}: t = {sim.t:g}, {summary.steps} accepted steps, {summary.rejected} "
+        f"{status}: t = {sim.t * units.time:g}{units.suffix}, {summary.steps} accepted steps, "
+        f"{summary.rejected} "
         f"rejected, {wall:.1f} s wall on {comm.size} rank(s) → {folder}"
     )
     sim.close()
@@ -221,15 +265,17 @@ def run(
 def _describe(scene: Scene, sim: Simulation) -> str:
     dofs = sim.W.dofmap.index_map.size_global * sim.W.dofmap.index_map_bs
     d = scene.domain
-    shape = f"[-{d.R:g}, {d.R:g}]" + (f" x [0, {d.L:g})" if d.L is not None else "")
+    lo, hi = d.surface.interval
+    shape = f"[{lo:g}, {hi:g}]" + (f" x [0, {d.L:g})" if d.L is not None else "")
     return f"{shape}, P{d.degree}, {dofs} unknowns"
 
 
-def _status(folder: Path, comm, status: str, t: float):
+def _status(folder: Path, comm, status: str, t: float, units: OutputUnits):
     if comm.rank == 0:
         info = {
             "status": status,
-            "t": t,
+            "t": t * units.time,
+            "units": units.describe(),
             "version": __version__,
             "ranks": comm.size,
             "time": _time.strftime("%Y-%m-%dT%H:%M:%S%z"),

@@ -1,13 +1,15 @@
 """Scenes: what a user asks fem-drum to simulate.
 
-A :class:`Scene` groups the drum (:class:`Domain`), the model's parameters
+A :class:`Scene` groups the drum (:class:`Domain`, with its free surface
+:class:`FreeSurface`: the radial interval and q(x)), the model's parameters
 (:class:`Model`), the initial mixture (:class:`Initial`), the time stepping
-(:class:`Time`) and what to write (:class:`Output`).  Every value is checked when the
-scene is made, before any work starts; a bad value raises :class:`SceneError` naming
-the field, the value and the allowed range.
+(:class:`Time`), what to write (:class:`Output`) and, optionally, physical units
+(:class:`Units`).  Every value is checked when the scene is made, before any work
+starts; a bad value raises :class:`SceneError` naming the field, the value and the
+allowed range.
 
 This module is pure Python + NumPy (no DOLFINx), so the reference solvers can use the
-same initial fields as the finite-element solver.
+same free surface and initial fields as the finite-element solver.
 """
 
 from __future__ import annotations
@@ -54,12 +56,84 @@ def _positive(name: str, value):
         _fail(name, value, "must be > 0")
 
 
+def filling_of_depth(R: float, depth: float) -> float:
+    """Filled fraction of the drum's cross-section when the free surface lies at signed
+    distance ``depth`` from the axis (> 0: above it): the circular-segment area
+    [R² arccos(−d/R) + d √(R² − d²)] / (π R²)."""
+    return (math.acos(-depth / R) + depth * math.sqrt(R * R - depth * depth) / (R * R)) / math.pi
+
+
+def depth_of_filling(R: float, filling: float) -> float:
+    """The signed surface depth d with :func:`filling_of_depth` (R, d) = ``filling``
+    (bisection to round-off; the filling grows monotonically with d)."""
+    if filling == 0.5:
+        return 0.0
+    lo, hi = -R, R
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if filling_of_depth(R, mid) < filling:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
+class FreeSurface:
+    """The flowing surface layer of a drum of radius ``R`` whose free surface lies at
+    signed distance ``depth`` from the axis (0: half full; > 0: above the axis, more
+    than half full; < 0: less than half full).
+
+    This is the one place for the radial interval and q(x) — the mesh, the forms, the
+    reference solvers and the analysis all take them from here: the surface is the
+    chord x ∈ [−X, X], X = √(R² − d²), and q(x) = R² − d² − x² (de Gennes' current,
+    paper eq. A.6, vanishes at both ends of the chord).  Only d² enters: fillings f and
+    1 − f have the same surface problem.
+    """
+
+    R: float
+    depth: float = 0.0
+
+    @property
+    def half_width(self) -> float:
+        """X = √(R² − d²), half the length of the free surface."""
+        return self.R if self.depth == 0 else math.sqrt(self.R**2 - self.depth**2)
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """The radial interval (−X, X)."""
+        return (-self.half_width, self.half_width)
+
+    @property
+    def filling(self) -> float:
+        return filling_of_depth(self.R, self.depth)
+
+    def q(self, x):
+        """q = R² − d² − x² at the radial coordinate x (UFL or NumPy)."""
+        if self.depth == 0:
+            return self.R**2 - x**2
+        return (self.R**2 - self.depth**2) - x**2
+
+    def q_text(self) -> str:
+        """q as printed in equations, e.g. "16 − x²"."""
+        return f"{self.R**2 - self.depth**2:g} − x²"
+
+
 @dataclass(frozen=True)
 class Domain:
-    """The drum: radial half-width ``R``; axial length ``L`` (``None``: the 1D radial
-    problem on [−R, R]); mesh size ``h`` — or the cell counts ``nx`` (across) and
-    ``ny`` (along) — ; Lagrange degree of ψ and μ.  A structured mesh needs 2R and L
-    to be whole multiples of h."""
+    """The drum: radius ``R``; axial length ``L`` (``None``: the 1D radial problem);
+    mesh size ``h`` — or the cell counts ``nx`` (across) and ``ny`` (along) — ;
+    Lagrange degree of ψ and μ.
+
+    The filling is given by ``depth``, the signed distance d of the free surface from
+    the axis (default 0: half full; d > 0 above the axis), or by ``filling``, the filled
+    fraction of the cross-section, converted to d with the circular-segment area
+    (:func:`depth_of_filling`); not both.  The surface is then x ∈ [−X, X],
+    X = √(R² − d²) (:attr:`surface`).  Half full, a structured mesh needs 2R and L to
+    be whole multiples of h; otherwise the chord 2X gets round(2X / h) cells.
+    """
 
     R: float = 4.0
     L: float | None = None
@@ -69,9 +143,31 @@ class Domain:
     mesh_file: str | None = None  # 2D only: a meshio-readable periodic rectangle
     nx: int | None = None
     ny: int | None = None
+    depth: float | None = None
+    filling: float | None = None
 
     def __post_init__(self):
         _positive("domain.R", self.R)
+        if self.depth is not None and self.filling is not None:
+            _fail("domain.filling", self.filling, "give depth or filling, not both")
+        if self.depth is not None:
+            _finite("domain.depth", self.depth)
+            if not abs(self.depth) < self.R:
+                _fail(
+                    "domain.depth",
+                    self.depth,
+                    f"must lie in (-R, R) = ({-self.R:g}, {self.R:g}): "
+                    "at |depth| >= R the drum has no free surface",
+                )
+        if self.filling is not None:
+            _finite("domain.filling", self.filling)
+            if not 0 < self.filling < 1:
+                _fail(
+                    "domain.filling",
+                    self.filling,
+                    "must lie in (0, 1): an empty or full drum has no free surface",
+                )
+        X = self.half_width
         if self.L is not None:
             _positive("domain.L", self.L)
         for name in ("nx", "ny"):
@@ -81,13 +177,14 @@ class Domain:
         if self.ny is not None and self.L is None:
             _fail("domain.ny", self.ny, "needs an axial length L (2D scenes only)")
         if self.h is None:
-            h = 2 * self.R / self.nx if self.nx else 0.1
+            h = 2 * X / self.nx if self.nx else 0.1
             object.__setattr__(self, "h", h)
         _positive("domain.h", self.h)
-        if self.h > self.R:
-            _fail("domain.h", self.h, f"must be at most R = {self.R} (at least 2 cells across)")
+        if self.h > X:
+            where = f"R = {self.R}" if X == self.R else f"the half chord √(R² − d²) = {X:g}"
+            _fail("domain.h", self.h, f"must be at most {where} (at least 2 cells across)")
         if self.mesh_file is None:
-            if self.nx is None:
+            if self.nx is None and X == self.R:
                 _whole("domain.h", self.h, 2 * self.R, "2R")
             if self.L is not None and self.ny is None:
                 _whole("domain.L", self.L, self.L, "L", h=self.h)
@@ -106,9 +203,21 @@ class Domain:
     def dim(self) -> int:
         return 1 if self.L is None else 2
 
+    @property
+    def surface(self) -> FreeSurface:
+        """The free surface: radial interval and q(x) (see :class:`FreeSurface`)."""
+        if self.filling is not None:
+            return FreeSurface(self.R, depth_of_filling(self.R, self.filling))
+        return FreeSurface(self.R, float(self.depth or 0.0))
+
+    @property
+    def half_width(self) -> float:
+        """X = √(R² − d²): the radial coordinate runs over [−X, X]."""
+        return self.surface.half_width
+
     def cells(self) -> tuple[int, ...]:
         """Number of cells per direction of the structured mesh."""
-        nx = self.nx or max(2, round(2 * self.R / self.h))
+        nx = self.nx or max(2, round(2 * self.half_width / self.h))
         if self.L is None:
             return (nx,)
         return (nx, self.ny or max(2, round(self.L / self.h)))
@@ -116,15 +225,18 @@ class Domain:
 
 @dataclass(frozen=True)
 class Model:
-    """Parameters of eq. (16) in dimensionless units (D = K = 1).
+    """Parameters of eq. (16): the coefficients of the slope drive
 
-    μ = artanh ψ − [a q + (b + c q) ψ + d q ψ² + e q ψ³] − ∇²ψ,  q = R² − x².
-    ``c`` defaults to ``a`` (the paper's simplified model, eq. 21); ``d`` and ``e`` are
-    the general-model terms, absent unless non-zero.  ``formulation`` selects the
-    artanh (chemical-potential) form or the equivalent log-free form of eq. (13).
-    Dimensional scenes give the diffusion constant ``D`` and interface constant ``K``
-    (both or neither); :meth:`Scene.dimensionless` then applies the rescaling (20).
-    ``a < 0`` is allowed as a formal reversed drive (G-rich centre).
+        s(ψ, x) = a q + g x + (b + c q) ψ + d q ψ² + e q ψ³,   q = R² − d² − x²
+
+    (q from :class:`FreeSurface`), in the paper's units (D = K = 1) unless the scene has
+    a ``[units]`` section.  ``c`` defaults to ``a`` (the paper's simplified model, eq.
+    21); ``d`` and ``e`` are the general-model terms; ``asymmetry`` is g, the small term
+    linear in x that tilts the S-shaped surface profile (end of the paper's Sec. 2.3:
+    g > 0 moves the S-rich core towards x > 0).  A coefficient that is zero is not
+    assembled.  ``formulation`` selects the artanh (chemical-potential) form or the
+    equivalent log-free form of eq. (13).  ``a < 0`` is allowed as a formal reversed
+    drive (G-rich centre).
     """
 
     a: float = 0.03
@@ -133,31 +245,85 @@ class Model:
     d: float = 0.0
     e: float = 0.0
     formulation: str = "artanh"
-    D: float | None = None
-    K: float | None = None
+    asymmetry: float = 0.0
 
     def __post_init__(self):
-        if (self.D is None) != (self.K is None):
-            _fail(
-                "model.D" if self.D is None else "model.K",
-                None,
-                "D and K go together: give both (dimensional scene) or neither",
-            )
-        if self.D is not None:
-            _positive("model.D", self.D)
-            _positive("model.K", self.K)
         _finite("model.a", self.a)
         _finite("model.b", self.b)
         if self.c is not None:
             _finite("model.c", self.c)
         _finite("model.d", self.d)
         _finite("model.e", self.e)
+        _finite("model.asymmetry", self.asymmetry)
         if self.formulation not in ("artanh", "log_free"):
             _fail("model.formulation", self.formulation, 'must be "artanh" or "log_free"')
 
     @property
     def c_value(self) -> float:
         return self.a if self.c is None else self.c
+
+
+@dataclass(frozen=True)
+class Units:
+    """Physical units: with this section every length of the scene (R, L, h, depth,
+    noise_dx) is in ``length`` units, every time (dt, t_end, output times, …) in
+    ``time`` units, and the model's coefficients are those of the dimensional eq. (16)
+    (mobility M0 included, eq. 14): ``D`` [length²/time] in front of artanh ψ, ``K``
+    [length⁴/time] in front of ∇²ψ, a, c, d, e [1/time], b [length²/time],
+    asymmetry [length/time].  The rescaling (20) — lengths by (K/D)^½, times by
+    K/D², a, c, d, e by D²/K, b by D, g by D^{3/2}/K^{1/2} — gives the paper's units
+    (:meth:`Scene.dimensionless`) and back (:meth:`Scene.in_units`); run folders are
+    written in these units.
+    """
+
+    D: float
+    K: float
+    length: str = "m"
+    time: str = "s"
+
+    def __post_init__(self):
+        _positive("units.D", self.D)
+        _positive("units.K", self.K)
+        for name in ("length", "time"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value.strip():
+                _fail(f"units.{name}", value, 'must be a unit name such as "cm" or "s"')
+
+    @property
+    def length_scale(self) -> float:
+        """ℓ = (K/D)^½: one dimensionless length in ``length`` units."""
+        return math.sqrt(self.K / self.D)
+
+    @property
+    def time_scale(self) -> float:
+        """τ = K/D²: one dimensionless time in ``time`` units."""
+        return self.K / self.D**2
+
+    def energy_scale(self, gdim: int) -> float:
+        """The free energy of eq. (16) in units of the dimensionless one: D ℓ^gdim."""
+        return self.D * self.length_scale**gdim
+
+    def scales(self) -> dict[str, float]:
+        """What one dimensionless unit of each kind of quantity is in these units."""
+        return {
+            "length": self.length_scale,
+            "time": self.time_scale,
+            "rate": self.D**2 / self.K,  # a, c, d, e
+            "b": self.D,
+            "asymmetry": self.D**1.5 / math.sqrt(self.K),
+            "mu": self.D,
+        }
+
+    def describe(self) -> dict:
+        """For run.json: the unit names and the scales of eq. (20)."""
+        return {
+            "length": self.length,
+            "time": self.time,
+            "D": self.D,
+            "K": self.K,
+            "length_scale": self.length_scale,
+            "time_scale": self.time_scale,
+        }
 
 
 @dataclass(frozen=True)
@@ -211,7 +377,7 @@ class Initial:
         if self.amplitude == 0:
             return np.full(x.shape[1], float(self.mean))
         dx = self.noise_dx or domain.h
-        u = lattice_noise(x, dx, domain.R, self.seed, domain.L)
+        u = lattice_noise(x, dx, domain.half_width, self.seed, domain.L)
         return self.mean + self.amplitude * (2.0 * u - 1.0)
 
 
@@ -237,7 +403,8 @@ def lattice_uniform(indices: list[np.ndarray], seed: int) -> np.ndarray:
 def lattice_noise(
     x: np.ndarray, dx: float, R: float, seed: int, L: float | None = None
 ) -> np.ndarray:
-    """Lattice values at spacing dx anchored at (−R, 0), multilinearly interpolated.
+    """Lattice values at spacing dx anchored at (−R, 0), multilinearly interpolated
+    (R: the radial half-width of the surface).
 
     At lattice points the value is exactly uniform on [0, 1); between them it is the
     (bi)linear interpolant, so any mesh or rank layout samples the same field.  With an
@@ -405,11 +572,13 @@ class Scene:
     time: Time = field(default_factory=Time)
     output: Output = field(default_factory=Output)
     solver: Solver = field(default_factory=Solver)
+    units: Units | None = None  # None: the paper's dimensionless units
 
     def __post_init__(self):
         for name, cls in SECTIONS.items():
-            if not isinstance(getattr(self, name), cls):
-                _fail(name, getattr(self, name), f"must be a {cls.__name__}")
+            value = getattr(self, name)
+            if not isinstance(value, cls) and not (name in OPTIONAL and value is None):
+                _fail(name, value, f"must be a {cls.__name__}")
         for t in self.output.times:
             if t > self.time.t_end:
                 _fail("output.times", t, f"must not exceed time.t_end = {self.time.t_end}")
@@ -425,16 +594,25 @@ class Scene:
             if key not in sections:
                 raise SceneError(f"unknown scene section [{key}]; known: {', '.join(sections)}")
         for key, sub in sections.items():
+            if key in OPTIONAL and key not in data:
+                parts[key] = None
+                continue
             if not isinstance(data.get(key, {}), dict):
                 raise SceneError(f"scene section [{key}] must be a table")
             values = dict(data.get(key, {}))
             if key == "time" and values.get("accuracy") in ACCURACY_PRESETS:
-                values = {**ACCURACY_PRESETS[values["accuracy"]], **values}
+                preset = dict(ACCURACY_PRESETS[values["accuracy"]])
+                if isinstance(parts.get("units"), Units):  # the preset's dt_max is dimensionless
+                    preset["dt_max"] *= parts["units"].time_scale
+                values = {**preset, **values}
             known = {f.name for f in dataclasses.fields(sub)} - {"function"}
             unknown = set(values) - known
             if unknown:
+                hint = ""
+                if key == "model" and unknown & {"D", "K"}:
+                    hint = " (D and K belong in a [units] section)"
                 raise SceneError(
-                    f"unknown key(s) {sorted(unknown)} in [{key}]; known: {sorted(known)}"
+                    f"unknown key(s) {sorted(unknown)} in [{key}]; known: {sorted(known)}{hint}"
                 )
             if "times" in values:
                 if not isinstance(values["times"], (list, tuple)):
@@ -449,15 +627,17 @@ class Scene:
     def to_dict(self) -> dict:
         """Nested dicts of the set values (None and callables are left out)."""
         out = {}
-        for f in dataclasses.fields(self):
-            section = getattr(self, f.name)
+        for name in SECTIONS:  # [units] first
+            section = getattr(self, name)
+            if section is None:
+                continue
             values = {}
             for g in dataclasses.fields(section):
                 v = getattr(section, g.name)
                 if v is None or g.name == "function":
                     continue
                 values[g.name] = list(v) if isinstance(v, tuple) else v
-            out[f.name] = values
+            out[name] = values
         return out
 
     @classmethod
@@ -492,50 +672,107 @@ class Scene:
         return "\n".join(lines)
 
     def dimensionless(self) -> Scene:
-        """The scene in the paper's units (D = K = 1) — the identity unless the model
-        gives D and K, in which case lengths scale by (K/D)^½, times by K/D²,
-        a, c, d, e by D²/K and b by D (eq. 20)."""
-        m = self.model
-        if m.D is None:
+        """The scene in the paper's units (D = K = 1): the identity without a
+        ``[units]`` section, else the rescaling (20) (see :class:`Units`)."""
+        if self.units is None:
             return self
-        ell, tau, rate = math.sqrt(m.K / m.D), m.K / m.D**2, m.D**2 / m.K
-        dom = self.domain
-        domain = dataclasses.replace(
-            dom, R=dom.R / ell, L=None if dom.L is None else dom.L / ell, h=dom.h / ell
-        )
+        return _rescale(self, self.units, -1)
+
+    def in_units(self, units: Units) -> Scene:
+        """The inverse of :meth:`dimensionless`: this dimensionless scene expressed in
+        ``units`` (lengths × (K/D)^½, times × K/D², …)."""
+        if self.units is not None:
+            raise SceneError("in_units() takes a dimensionless scene (this one has [units])")
+        return dataclasses.replace(_rescale(self, units, +1), units=units)
+
+    def at_rotation_rate(self, factor: float) -> Scene:
+        """The same drum and mixture turning ``factor`` times as fast.
+
+        The paper's scalings: the mobility M0, D and K grow like ω (eqs. 14, 18), so
+        the dimensional a, c, d, e (and the asymmetry g, from the same expansion of the
+        slope in ω) grow like ω², b, D, K like ω; in the paper's units a, c, d, e, g
+        grow like ω and b is independent of ω (after eq. 21), while the time unit
+        K/D² shrinks like 1/ω.  Lengths are unchanged, and so is the physical duration
+        of the run: dimensional times are kept, dimensionless ones grow like ω.
+        """
+        _finite("rotation factor", factor)
+        if factor <= 0:
+            _fail("rotation factor", factor, "must be > 0 (a ratio of rotation rates)")
+        m, r = self.model, float(factor)
+        drive = r * r if self.units is not None else r
         model = dataclasses.replace(
             m,
-            a=m.a / rate,
-            b=m.b / m.D,
-            c=None if m.c is None else m.c / rate,
-            d=m.d / rate,
-            e=m.e / rate,
-            D=None,
-            K=None,
+            a=m.a * drive,
+            c=None if m.c is None else m.c * drive,
+            d=m.d * drive,
+            e=m.e * drive,
+            asymmetry=m.asymmetry * drive,
         )
-        tm = self.time
-        time = dataclasses.replace(
-            tm,
-            dt=tm.dt / tau,
-            t_end=tm.t_end / tau,
-            dt_min=tm.dt_min / tau,
-            dt_max=None if tm.dt_max is None else tm.dt_max / tau,
-        )
-        out = self.output
-        output = dataclasses.replace(
-            out,
-            times=tuple(t / tau for t in out.times),
-            checkpoint_every=None if out.checkpoint_every is None else out.checkpoint_every / tau,
-        )
-        initial = self.initial
-        if initial.noise_dx is not None:
-            initial = dataclasses.replace(initial, noise_dx=initial.noise_dx / ell)
-        return dataclasses.replace(
-            self, domain=domain, model=model, time=time, output=output, initial=initial
-        )
+        if self.units is not None:
+            u = self.units
+            units = dataclasses.replace(u, D=u.D * r, K=u.K * r)
+            return dataclasses.replace(
+                self, model=dataclasses.replace(model, b=m.b * r), units=units
+            )
+        return dataclasses.replace(_scale_times(self, r), model=model)
 
 
-SECTIONS = {
+def _scale_times(scene: Scene, k: float) -> Scene:
+    """Every time of the scene multiplied by k."""
+    tm, out = scene.time, scene.output
+    time = dataclasses.replace(
+        tm,
+        dt=tm.dt * k,
+        t_end=tm.t_end * k,
+        dt_min=tm.dt_min * k,
+        dt_max=None if tm.dt_max is None else tm.dt_max * k,
+    )
+    output = dataclasses.replace(
+        out,
+        times=tuple(t * k for t in out.times),
+        checkpoint_every=None if out.checkpoint_every is None else out.checkpoint_every * k,
+    )
+    return dataclasses.replace(scene, time=time, output=output)
+
+
+def _rescale(scene: Scene, units: Units, sign: int) -> Scene:
+    """Eq. (20): sign = −1 from ``units`` to the paper's units, +1 back."""
+    sc = {k: v**sign for k, v in units.scales().items()}
+    ell, rate = sc["length"], sc["rate"]
+
+    def length(v):
+        return None if v is None else v * ell
+
+    dom = scene.domain
+    domain = dataclasses.replace(
+        dom, R=dom.R * ell, L=length(dom.L), h=dom.h * ell, depth=length(dom.depth)
+    )
+    m = scene.model
+    model = dataclasses.replace(
+        m,
+        a=m.a * rate,
+        b=m.b * sc["b"],
+        c=None if m.c is None else m.c * rate,
+        d=m.d * rate,
+        e=m.e * rate,
+        asymmetry=m.asymmetry * sc["asymmetry"],
+    )
+    initial = scene.initial
+    if initial.noise_dx is not None:
+        initial = dataclasses.replace(initial, noise_dx=initial.noise_dx * ell)
+    if initial.function is not None:  # the user's ψ₀ takes coordinates in its own units
+        f, back = initial.function, 1.0 / ell
+
+        def function(x):
+            return f(np.asarray(x, dtype=float) * back)
+
+        initial = dataclasses.replace(initial, function=function)
+    out = dataclasses.replace(scene, domain=domain, model=model, initial=initial, units=None)
+    return _scale_times(out, sc["time"])
+
+
+SECTIONS = {  # [units] first: the other sections are read in its units
+    "units": Units,
     "domain": Domain,
     "model": Model,
     "initial": Initial,
@@ -543,6 +780,7 @@ SECTIONS = {
     "output": Output,
     "solver": Solver,
 }
+OPTIONAL = {"units"}  # sections that may be absent (None)
 
 
 def apply_override(data: dict, item: str):

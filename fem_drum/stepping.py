@@ -54,6 +54,11 @@ class Simulation:
         mesh=None,
         qdeg: int | None = None,
     ):
+        if scene.units is not None:
+            raise ValueError(
+                "Simulation works in the paper's units: pass scene.dimensionless() "
+                "(Units.scales() converts results back; fem_drum.runner does it for run folders)"
+            )
         self.scene, self.comm = scene, comm
         dom = scene.domain
         self.mesh = build_mesh(dom, comm) if mesh is None else mesh
@@ -61,7 +66,7 @@ class Simulation:
             petsc_options = dict(scene.solver.petsc)
         if newton is None:
             newton = scene.solver.newton()
-        self.physics = Physics.from_scene(scene.model, dom.R)
+        self.physics = Physics.from_scene(scene.model, dom)
         el = basix.ufl.element("Lagrange", self.mesh.basix_cell(), dom.degree)
         W = fem.functionspace(self.mesh, basix.ufl.mixed_element([el, el]))
         self.mpc = None

@@ -100,6 +100,21 @@ def read_timeseries(folder) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
+def run_units(folder) -> tuple[str, str]:
+    """Axis-label suffixes (length, time) of a run folder, from its run.json: ""
+    for the paper's dimensionless units, else e.g. " [cm]", " [s]"."""
+    import json
+    from pathlib import Path
+
+    try:
+        units = json.loads((Path(folder) / "run.json").read_text()).get("units")
+    except (OSError, ValueError):
+        units = None
+    if not isinstance(units, dict):
+        return "", ""
+    return f" [{units['length']}]", f" [{units['time']}]"
+
+
 def plot_run(folder) -> list:
     """Figures of a run folder into folder/figures: time series (free energy, mass
     drift, Δt, Newton iterations); for 2D runs the Fig. 4 frames, the Fig. 5 axial
@@ -113,6 +128,7 @@ def plot_run(folder) -> list:
     out = folder / "figures"
     out.mkdir(exist_ok=True)
     written = []
+    lu, tu = run_units(folder)
     if (folder / "timeseries.csv").exists():
         ts = read_timeseries(folder)
         fig, axes = plt.subplots(2, 2, figsize=(9, 6), constrained_layout=True)
@@ -123,21 +139,21 @@ def plot_run(folder) -> list:
         axes[0, 1].set_yscale("log")
         axes[0, 1].set_ylabel("|mass − mass(0)|")
         axes[1, 0].loglog(t[1:], ts["dt"][1:])
-        axes[1, 0].set_ylabel("Δt")
+        axes[1, 0].set_ylabel("Δt" + tu)
         axes[1, 1].semilogx(t[1:], ts["newton_its"][1:], ".", ms=2)
         axes[1, 1].set_ylabel("Newton iterations")
         for ax in axes.ravel():
-            ax.set_xlabel("t")
+            ax.set_xlabel("t" + tu)
         save(fig, out / "timeseries.png")
         written.append(out / "timeseries.png")
     if not (folder / "fields.xdmf").exists():
         return written
     times, points, fields = read_fields(folder)
     if points.shape[1] == 1 or np.allclose(points[:, 1:], 0.0):
-        fig, ax = radial_figure("ψ(x) at the output times")
+        fig, ax = radial_figure("ψ(x) at the output times", xlabel="x" + lu)
         order = np.argsort(points[:, 0])
         for color, t, psi in zip(colors(len(times)), times, fields["psi"]):
-            ax.plot(points[order, 0], psi[order], color=color, label=f"t = {t:g}")
+            ax.plot(points[order, 0], psi[order], color=color, label=f"t = {t:g}{tu}")
         ax.legend(fontsize=8)
         save(fig, out / "profiles.png")
         return written + [out / "profiles.png"]
@@ -147,7 +163,9 @@ def plot_run(folder) -> list:
     for psi in fields["psi"]:
         x, y, g = to_grid(points, psi, R, L)
         grids.append(g)
-    fig, _ = frames_figure(grids, times, x, y)
+    fig, axes = frames_figure(grids, times, x, y)
+    if lu:
+        axes[-1, 0].set_xlabel("y (axial)" + lu)
     save(fig, out / "frames.png")
     positions = [0.0, R / 2, R]
     profiles = {(x0, t): axial_line(x, y, g, x0) for x0 in positions for t, g in zip(times, grids)}
@@ -165,8 +183,8 @@ def plot_run(folder) -> list:
         interpolation="nearest",
     )
     ax.set_yticks(range(len(times)), [f"{t:g}" for t in times], fontsize=7)
-    ax.set_xlabel("y")
-    ax.set_ylabel("t (output times)")
+    ax.set_xlabel("y" + lu)
+    ax.set_ylabel("t (output times)" + tu)
     ax.set_title("ψ(0, y, t)", fontsize=9)
     save(fig, out / "kymograph.png")
     return written + [out / "frames.png", out / "axial_profiles.png", out / "kymograph.png"]

@@ -3,12 +3,14 @@
 Its own few lines of the model, independent of the finite-element code:
 
     ∂ψ/∂t = ∇·[(1 − ψ²) ∇μ],   μ = artanh ψ − s(ψ, x) − ∇²ψ,
-    s = a q + (b + c q) ψ + d q ψ² + e q ψ³,   q = R² − x².
+    s = a q + g x + (b + c q) ψ + d q ψ² + e q ψ³,   q = R² − d² − x²,
 
-Cell-centred grid on [−R, R] (× [0, L), periodic in y), conservative flux form: the
-flux (1 − ψ²)∂μ between neighbouring cells uses the mobility of the face average,
-and the walls x = ±R carry zero flux and ∂ψ/∂x = 0 (mirror ghost cells) — the paper's
-conditions (22)–(23).  ∑ψ is conserved to round-off.
+on the free surface [−X, X], X = √(R² − d²), of a drum filled to depth d (interval
+and q from :class:`fem_drum.scene.FreeSurface`).  Cell-centred grid on [−X, X]
+(× [0, L), periodic in y), conservative flux form: the flux (1 − ψ²)∂μ between
+neighbouring cells uses the mobility of the face average, and the walls x = ±X carry
+zero flux and ∂ψ/∂x = 0 (mirror ghost cells) — the paper's conditions (22)–(23).
+∑ψ is conserved to round-off.
 
 Explicit Euler is only stable for Δt below a limit set by the fourth-order term:
 with k² = ∑ 4/Δ² over the directions (the largest eigenvalue of the 5-point
@@ -23,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fem_drum.scene import FreeSurface
+
 
 class UnstableStepError(ValueError):
     """The requested explicit time step exceeds the stability limit."""
@@ -36,14 +40,21 @@ class Params:
     c: float | None = None
     d: float = 0.0
     e: float = 0.0
+    depth: float = 0.0  # the free surface's distance from the axis
+    g: float = 0.0  # asymmetry: the term g x of the drive
 
     @property
     def cc(self) -> float:
         return self.a if self.c is None else self.c
 
+    @property
+    def surface(self) -> FreeSurface:
+        return FreeSurface(self.R, self.depth)
+
 
 def grid(R: float, n: int, L: float | None = None, ny: int | None = None):
-    """Cell centres: x (n,) on [−R, R]; with L also y (ny,) on [0, L)."""
+    """Cell centres: x (n,) on [−R, R] (R: the surface's half-width X); with L also
+    y (ny,) on [0, L)."""
     dx = 2 * R / n
     x = -R + (np.arange(n) + 0.5) * dx
     if L is None:
@@ -55,7 +66,7 @@ def grid(R: float, n: int, L: float | None = None, ny: int | None = None):
 
 def effective_diffusivity(p: Params) -> float:
     """Upper bound of (1 − ψ²) f″(ψ) over ψ ∈ (−1, 1), x ∈ [−R, R]."""
-    qmax = p.R**2
+    qmax = p.surface.half_width**2
     lin_min = min(p.b, p.b + p.cc * qmax)  # b + c q over the drum
     return 1.0 + max(0.0, -lin_min) + 2 * abs(p.d) * qmax + 3 * abs(p.e) * qmax
 
@@ -108,8 +119,10 @@ def check_step(p: Params, dt: float, dx: float, dy: float | None = None) -> floa
     return _check_dt(p, dt, dx, dy, 1.0, False)
 
 
-def _drive(psi, p: Params, q):
+def _drive(psi, p: Params, q, x):
     s = p.a * q + (p.b + p.cc * q) * psi
+    if p.g:
+        s = s + p.g * x
     if p.d:
         s = s + p.d * q * psi**2
     if p.e:
@@ -133,9 +146,10 @@ def simulate_1d(
     """
     psi = np.array(psi0, dtype=float)
     n = psi.size
-    dx = 2 * p.R / n
-    x = grid(p.R, n)
-    q = p.R**2 - x**2
+    X = p.surface.half_width
+    dx = 2 * X / n
+    x = grid(X, n)
+    q = p.surface.q(x)
     dt_max = _check_dt(p, dt, dx, None, safety, allow_unstable)
     inv_dx2 = 1.0 / dx**2
     lap = np.empty(n)
@@ -145,7 +159,7 @@ def simulate_1d(
         lap[1:-1] = psi[2:] - 2 * psi[1:-1] + psi[:-2]
         lap[0] = psi[1] - psi[0]
         lap[-1] = psi[-2] - psi[-1]
-        mu = np.arctanh(psi) - _drive(psi, p, q) - lap * inv_dx2
+        mu = np.arctanh(psi) - _drive(psi, p, q, x) - lap * inv_dx2
         mid = 0.5 * (psi[1:] + psi[:-1])
         flux = (1 - mid * mid) * np.diff(mu) / dx
         dpsi[:-1] = flux
@@ -168,16 +182,18 @@ def simulate_2d(
     """As :func:`simulate_1d` on [−R, R] × [0, L), ψ0 of shape (nx, ny), periodic in y."""
     psi = np.array(psi0, dtype=float)
     nx, ny = psi.shape
-    dx, dy = 2 * p.R / nx, L / ny
-    x, _ = grid(p.R, nx, L, ny)
-    q = (p.R**2 - x**2)[:, None]
+    X = p.surface.half_width
+    dx, dy = 2 * X / nx, L / ny
+    x, _ = grid(X, nx, L, ny)
+    q = p.surface.q(x)[:, None]
+    x = x[:, None]
     dt_max = _check_dt(p, dt, dx, dy, safety, allow_unstable)
 
     def step(h):
         ghost = np.concatenate([psi[:1], psi, psi[-1:]], axis=0)  # mirror in x
         lap = (ghost[2:] - 2 * psi + ghost[:-2]) / dx**2
         lap += (np.roll(psi, -1, 1) - 2 * psi + np.roll(psi, 1, 1)) / dy**2
-        mu = np.arctanh(psi) - _drive(psi, p, q) - lap
+        mu = np.arctanh(psi) - _drive(psi, p, q, x) - lap
         mid_x = 0.5 * (psi[1:] + psi[:-1])
         fx = (1 - mid_x**2) * (mu[1:] - mu[:-1]) / dx  # interior x faces
         psi_up = np.roll(psi, -1, 1)

@@ -1,10 +1,15 @@
 """The static radial profile ψ_s(x): the boundary-value problem (27)–(28) and the
 paper's perturbative approximation a φ₁ + a² φ₂ (eqs. 34–38).  NumPy/SciPy only.
 
-BVP:  ψ″ − artanh ψ + (b + a q) ψ + a q = C,  ψ′(±R) = 0,  (1/2R)∫ψ = mean,
-with q = R² − x² and the unknown constant C fixed by the mass constraint.  It is
-solved with :func:`scipy.integrate.solve_bvp` as a first-order system for
-(ψ, ψ′, m) with m′ = ψ − mean, m(±R) = 0 and C as a free parameter.
+BVP:  ψ″ − artanh ψ + (b + c q) ψ + a q + g x = C,  ψ′(±X) = 0,  (1/2X)∫ψ = mean,
+on the free surface [−X, X] with q = R² − d² − x² (both from
+:class:`fem_drum.scene.FreeSurface`; X = R half full), g the asymmetry, and the
+unknown constant C fixed by the mass constraint.  It is solved with
+:func:`scipy.integrate.solve_bvp` as a first-order system for (ψ, ψ′, m) with
+m′ = ψ − mean, m(±X) = 0 and C as a free parameter.
+
+The perturbative profile is the paper's: mean ψ = 0, g = 0, c = a; it is refused
+otherwise.  A filling depth d only replaces R by X there (q = X² − x² on [−X, X]).
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_bvp
+
+from fem_drum.scene import FreeSurface
 
 
 @dataclass
@@ -34,27 +41,41 @@ def solve_static(
     c: float | None = None,
     tol: float = 1e-10,
     nodes: int = 801,
+    depth: float = 0.0,
+    g: float = 0.0,
 ) -> StaticProfile:
-    """Solve (27)–(28) to tolerance ``tol`` (relative residual of solve_bvp)."""
+    """Solve (27)–(28) to tolerance ``tol`` (relative residual of solve_bvp) on the free
+    surface of a drum of radius R filled to ``depth`` (0: half full), with mean ψ
+    ``mean`` and asymmetry ``g``."""
+    if not -1 < mean < 1:
+        raise ValueError(f"mean = {mean} must lie in (-1, 1)")
     c = a if c is None else c
-    x = np.linspace(-R, R, nodes)
-    guess = np.clip(analytic(x, a, b, R) + mean, -0.95, 0.95) if a > 0 else np.full_like(x, mean)
+    surface = FreeSurface(R, depth)
+    lo, hi = surface.interval
+    x = np.linspace(lo, hi, nodes)
+    guess = np.full_like(x, mean)
+    if a > 0 and b < 1:  # the O(a²) shape, shifted to the mean
+        guess = np.clip(_perturbative(x, a, b, hi) + mean, -0.95, 0.95)
     dguess = np.gradient(guess, x)
     y0 = np.vstack([guess, dguess, np.cumsum(guess - mean) * (x[1] - x[0])])
 
     def rhs(x, y, p):
         psi, dpsi, _ = y
-        q = R**2 - x**2
+        q = surface.q(x)
         psi = np.clip(psi, -1 + 1e-15, 1 - 1e-15)
-        return np.vstack([dpsi, p[0] + np.arctanh(psi) - (b + c * q) * psi - a * q, psi - mean])
+        drive = (b + c * q) * psi + a * q + (g * x if g else 0.0)
+        return np.vstack([dpsi, p[0] + np.arctanh(psi) - drive, psi - mean])
 
     def bc(ya, yb, p):
         return np.array([ya[1], yb[1], ya[2], yb[2]])
 
-    C0 = 2 * a * R**2 / 3  # C₁ of the O(a) solution
+    C0 = 2 * a * hi**2 / 3  # C₁ of the O(a) solution
     res = solve_bvp(rhs, bc, x, y0, p=[C0], tol=tol, max_nodes=200000, bc_tol=tol)
     if not res.success:
-        raise RuntimeError(f"static BVP did not converge (a={a}, b={b}, R={R}): {res.message}")
+        raise RuntimeError(
+            f"static BVP did not converge (a={a}, b={b}, R={R}, depth={depth}, mean={mean}, "
+            f"g={g}): {res.message}"
+        )
     return StaticProfile(x=res.x, psi=res.y[0], C=float(res.p[0]), solution=res)
 
 
@@ -66,7 +87,7 @@ def _beta(b: float) -> float:
 
 
 def phi1(x, b: float, R: float):
-    """Eq. (34): the O(a) profile."""
+    """Eq. (34): the O(a) profile on [−R, R] (R: the half-width X of the surface)."""
     x = np.asarray(x, dtype=float)
     B = _beta(b)
     return 2 * R / (B**3 * np.sinh(B * R)) * np.cosh(B * x) - (x**2 - R**2 / 3) / B**2 - 2 / B**4
@@ -107,9 +128,30 @@ def phi2(x, b: float, R: float):
     return 2 * e1 * np.cosh(B * x) + C2p + base
 
 
-def analytic(x, a: float, b: float, R: float):
-    """The paper's approximation ψ_s ≈ a φ₁ + a² φ₂."""
-    return a * phi1(x, b, R) + a**2 * phi2(x, b, R)
+def analytic(
+    x, a: float, b: float, R: float, mean: float = 0.0, depth: float = 0.0, g: float = 0.0
+):
+    """The paper's approximation ψ_s ≈ a φ₁ + a² φ₂ (c = a) on the free surface of a
+    drum of radius R filled to ``depth``.
+
+    Only for the equal mixture (mean ψ = 0) and the symmetric profile (g = 0), as
+    derived in the paper: otherwise a ValueError says so (use :func:`solve_static`).
+    """
+    if mean != 0:
+        raise ValueError(
+            f"the perturbative profile a φ₁ + a² φ₂ (eqs. 34–38) is derived for mean ψ = 0 "
+            f"(an equal mixture), not mean = {mean}: use the BVP (solve_static)"
+        )
+    if g != 0:
+        raise ValueError(
+            f"the perturbative profile a φ₁ + a² φ₂ (eqs. 34–38) is for the symmetric "
+            f"S-profile, not asymmetry g = {g}: use the BVP (solve_static)"
+        )
+    return _perturbative(x, a, b, FreeSurface(R, depth).half_width)
+
+
+def _perturbative(x, a, b, X):
+    return a * phi1(x, b, X) + a**2 * phi2(x, b, X)
 
 
 def solve_order2(b: float, R: float, tol: float = 1e-9, nodes: int = 801):
