@@ -276,12 +276,15 @@ class Units:
     written in these units.
     """
 
-    D: float
-    K: float
+    D: float | None = None
+    K: float | None = None
     length: str = "m"
     time: str = "s"
 
     def __post_init__(self):
+        for name in ("D", "K"):
+            if getattr(self, name) is None:
+                _fail(f"units.{name}", None, "a [units] section needs both D and K")
         _positive("units.D", self.D)
         _positive("units.K", self.K)
         for name in ("length", "time"):

@@ -43,19 +43,24 @@ def solve_static(
     nodes: int = 801,
     depth: float = 0.0,
     g: float = 0.0,
+    D: float = 1.0,
+    K: float = 1.0,
 ) -> StaticProfile:
     """Solve (27)–(28) to tolerance ``tol`` (relative residual of solve_bvp) on the free
     surface of a drum of radius R filled to ``depth`` (0: half full), with mean ψ
-    ``mean`` and asymmetry ``g``."""
+    ``mean`` and asymmetry ``g``.  ``D`` and ``K`` give the dimensional zero-current
+    condition of eq. (16), K ψ″ − D artanh ψ + s(ψ, x) = C, in whatever units R and
+    the coefficients are in (default: the paper's units, D = K = 1)."""
     if not -1 < mean < 1:
         raise ValueError(f"mean = {mean} must lie in (-1, 1)")
     c = a if c is None else c
     surface = FreeSurface(R, depth)
     lo, hi = surface.interval
     x = np.linspace(lo, hi, nodes)
+    ell, a1, b1 = np.sqrt(K / D), a * K / D**2, b / D  # the paper's units (eq. 20)
     guess = np.full_like(x, mean)
-    if a > 0 and b < 1:  # the O(a²) shape, shifted to the mean
-        guess = np.clip(_perturbative(x, a, b, hi) + mean, -0.95, 0.95)
+    if a1 > 0 and b1 < 1:  # the O(a²) shape, shifted to the mean
+        guess = np.clip(_perturbative(x / ell, a1, b1, hi / ell) + mean, -0.95, 0.95)
     dguess = np.gradient(guess, x)
     y0 = np.vstack([guess, dguess, np.cumsum(guess - mean) * (x[1] - x[0])])
 
@@ -64,12 +69,12 @@ def solve_static(
         q = surface.q(x)
         psi = np.clip(psi, -1 + 1e-15, 1 - 1e-15)
         drive = (b + c * q) * psi + a * q + (g * x if g else 0.0)
-        return np.vstack([dpsi, p[0] + np.arctanh(psi) - drive, psi - mean])
+        return np.vstack([dpsi, (p[0] + D * np.arctanh(psi) - drive) / K, psi - mean])
 
     def bc(ya, yb, p):
         return np.array([ya[1], yb[1], ya[2], yb[2]])
 
-    C0 = 2 * a * hi**2 / 3  # C₁ of the O(a) solution
+    C0 = D * 2 * a1 * (hi / ell) ** 2 / 3  # C₁ of the O(a) solution
     res = solve_bvp(rhs, bc, x, y0, p=[C0], tol=tol, max_nodes=200000, bc_tol=tol)
     if not res.success:
         raise RuntimeError(
