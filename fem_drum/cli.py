@@ -208,7 +208,8 @@ def _cmd_show(args) -> int:
             print(
                 f"units: length {u.length}, time {u.time}; one dimensionless length = "
                 f"{u.length_scale:.6g} {u.length}, one dimensionless time = "
-                f"{u.time_scale:.6g} {u.time}; run folders are written in {u.length}, {u.time}"
+                f"{u.time_scale:.6g} {u.time}; run folders are written in {u.length}, {u.time}; "
+                "the lines below are in the paper's units"
             )
         print(f"equation: {physics.equation()}")
         print(f"active terms: {', '.join(physics.terms())}")

@@ -92,11 +92,33 @@ def test_show_lists_only_active_terms(tmp_path):
     assert "0.2 q ψ²" in out and "-0.1 q ψ³" in out
     dimensional = write_scene(
         tmp_path / "d.toml",
-        "[domain]\nR = 8.0\nh = 1.0\n[model]\na = 0.0075\nb = 1.8\nD = 2.0\nK = 8.0\n",
+        "[units]\nD = 2.0\nK = 8.0\nlength = 'cm'\n"
+        "[domain]\nR = 8.0\nh = 1.0\n[model]\na = 0.0075\nb = 1.8\n",
     )
     out = fem_drum("show", dimensional, check=True).stdout
     # eq. (20): lengths / (K/D)^½ = / 2, a·K/D² = × 2, b / D
     assert "R = 4.0" in out and "μ = artanh ψ − 0.015 q − (0.9 + 0.015 q) ψ − ∇²ψ" in out
+    assert "one dimensionless length = 2 cm, one dimensionless time = 2 s" in out
+
+
+def test_show_with_filling_and_asymmetry_and_rotate(tmp_path):
+    scene = write_scene(
+        tmp_path / "s.toml",
+        "[domain]\nR = 4.0\nh = 0.5\nfilling = 0.25\n[model]\na = 0.03\nb = 0.9\n"
+        "asymmetry = 0.005\n[initial]\nmean = 0.2\n",
+    )
+    out = fem_drum("show", scene, check=True).stdout
+    # filling 1/4: d/R = −cos(θ/2) with θ − sin θ = π/2, i.e. d = −1.6159,
+    # q = R² − d² − x² = 13.3889 − x² on |x| < 3.65908
+    assert "μ = artanh ψ − 0.03 q − 0.005 x − (0.9 + 0.03 q) ψ − ∇²ψ,  q = 13.3889 − x²" in out
+    assert "active terms: artanh, gradient, a, b, c, g" in out
+    assert "x ∈ [-3.65908, 3.65908]" in out and "filling 0.25" in out
+    fast = tmp_path / "fast.toml"
+    fem_drum("rotate", scene, "--factor", "2", "-o", fast, check=True)
+    out = fem_drum("show", fast, check=True).stdout
+    assert "μ = artanh ψ − 0.06 q − 0.01 x − (0.9 + 0.06 q) ψ − ∇²ψ" in out
+    proc = fem_drum("rotate", scene, "--factor", "-1")
+    assert proc.returncode == 2 and "rotation factor" in proc.stderr
 
 
 BAD = [
@@ -111,6 +133,10 @@ BAD = [
     ("[time]\nt_end = inf\n", "time.t_end"),
     ('[domain]\nR = 4.0\nL = 8.0\nh = 0.5\nmesh_file = "no/such.msh"\n', "no/such.msh"),
     ("[model\na = 1\n", "not valid TOML"),
+    ("[domain]\nR = 4.0\ndepth = 4.0\n", "domain.depth"),
+    ("[domain]\nfilling = 1.0\n", "domain.filling"),
+    ("[model]\nD = 1.0\nK = 1.0\n", "[units]"),
+    ("[units]\nD = 1.0\n", "units.K"),
 ]
 
 

@@ -426,3 +426,33 @@ def test_run_folder_is_written_in_the_scene_units(shared_tmp, comm):
     assert abs(pb[:, 0].max() - s.in_units(U).domain.half_width) < 1e-12
     np.testing.assert_allclose(fb["psi"][-1], fa["psi"][-1], atol=1e-10)
     np.testing.assert_allclose(fb["mu"][-1], fa["mu"][-1] * U.D, atol=1e-12)
+
+
+# ------------------------------------------------------------- example scenes
+SCENES = sorted((__import__("pathlib").Path(__file__).parents[1] / "scenes").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
+def test_shipped_scenes_load(path):
+    scene = Scene.from_toml(path)
+    work = scene.dimensionless()
+    physics = Physics.from_scene(work.model, work.domain)
+    assert physics.terms()[:2] == ["artanh", "gradient"]
+
+
+def test_example_scenes_use_their_option():
+    def load(name):
+        return Scene.from_toml(SCENES[0].parent / f"{name}.toml")
+
+    filled = load("filling_third").domain
+    assert abs(filled.surface.filling - 1 / 3) < 1e-15 and filled.surface.depth < 0
+    assert "g" in Physics.from_scene(load("asymmetric_profile").model, R).terms()
+    assert load("unequal_mixture").initial.mean == 0.3
+    # Fig. 2 in cm and s is the paper's Fig. 2 scene
+    cm, fig2 = load("radial_cm"), load("fig2_radial")
+    assert cm.units.length_scale == 1.0 and cm.units.time_scale == 2.0
+    work = cm.dimensionless()  # (its dt_min is the default 1e-9 s = 5e-10 time units)
+    same = dataclasses.replace(
+        work, output=fig2.output, time=dataclasses.replace(work.time, dt_min=fig2.time.dt_min)
+    )
+    np.testing.assert_allclose(floats(same), floats(fig2), rtol=1e-14)
