@@ -47,7 +47,7 @@ class OutputFolderError(SceneError):
 
 @dataclass
 class RunSummary:
-    t: float
+    t: float  # in the scene's time units
     steps: int
     rejected: int
     wall: float

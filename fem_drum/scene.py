@@ -691,11 +691,12 @@ class Scene:
     def at_rotation_rate(self, factor: float) -> Scene:
         """The same drum and mixture turning ``factor`` times as fast.
 
-        The paper's scalings: the mobility M0, D and K grow like ω (eqs. 14, 18), so
-        the dimensional a, c, d, e (and the asymmetry g, from the same expansion of the
-        slope in ω) grow like ω², b, D, K like ω; in the paper's units a, c, d, e, g
-        grow like ω and b is independent of ω (after eq. 21), while the time unit
-        K/D² shrinks like 1/ω.  Lengths are unchanged, and so is the physical duration
+        The paper's scalings: the mobility M0 and D grow like ω (eqs. 14, 18), and so
+        does K (= M0 × an ω-independent constant, which is what makes a ∝ ω after
+        eq. 21 come out), so the dimensional a, c, d, e (and the asymmetry g, from the
+        same expansion of the slope in ω) grow like ω², b, D, K like ω; in the paper's
+        units a, c, d, e, g grow like ω and b is independent of ω (after eq. 21), while
+        the time unit K/D² shrinks like 1/ω.  Lengths are unchanged, and so is the physical duration
         of the run: dimensional times are kept, dimensionless ones grow like ω.
         """
         _finite("rotation factor", factor)

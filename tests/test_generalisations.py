@@ -164,8 +164,10 @@ def static_scene(n, dom, g, mean):
     )
 
 
-@pytest.mark.mpi
-@pytest.mark.parametrize("case", list(STATIC))
+@pytest.mark.parametrize(
+    "case",  # all options at once also under mpirun
+    [pytest.param(c, marks=[pytest.mark.mpi] if c == "all" else []) for c in STATIC],
+)
 def test_static_profile_matches_the_generalised_bvp_at_second_order(comm, case):
     dom, g, mean = STATIC[case]
     surface = Domain(R=R, **dom).surface
