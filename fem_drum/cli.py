@@ -4,6 +4,7 @@
     fem-drum run --restart OUT [SCENE] [--set ...]
     fem-drum show SCENE [--set ...]
     fem-drum plot OUT
+    fem-drum stability SCENE [--set ...] [-o OUT] [--points 24]
     fem-drum ensemble SCENE --runs 10 [--jobs 2] -o OUT
     fem-drum reference static --a 0.03 [--b 0.9 --R 4] [-o profile.csv]
     fem-drum reference fd SCENE [-o OUT]
@@ -102,6 +103,17 @@ def build_parser() -> argparse.ArgumentParser:
     ens.add_argument("--jobs", type=int, default=1, help="runs at a time (processes)")
     ens.add_argument("-o", "--out", required=True, help="folder for run-00, run-01, …")
     ens.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+
+    stab = sub.add_parser(
+        "stability",
+        help="steady radial state, dispersion relation σ(k) of axial modes, band wavelength",
+    )
+    stab.add_argument("scene")
+    stab.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    stab.add_argument(
+        "-o", "--out", default="out/stability", help="folder for dispersion.csv/.png, profile.csv"
+    )
+    stab.add_argument("--points", type=int, default=24, help="wavenumbers sampled (default 24)")
 
     plot = sub.add_parser("plot", help="figures of a run folder (into OUT/figures)")
     plot.add_argument("folder")
@@ -301,6 +313,45 @@ def _cmd_ensemble(args) -> int:
     return EXIT_OK
 
 
+def _cmd_stability(args) -> int:
+    from mpi4py import MPI
+
+    from fem_drum import stability
+    from fem_drum.io import prepare_folder, write_columns
+    from fem_drum.scene import SceneError
+
+    scene = _load(args.scene, args.set)
+    if args.points < 4:
+        raise SceneError(f"--points {args.points}: at least 4 wavenumbers are needed")
+    comm = MPI.COMM_WORLD
+    problem = stability.RadialStability(scene, comm)
+    try:
+        problem.steady_state()
+    except stability.SteadyStateError as exc:
+        if comm.rank == 0:
+            print(f"fem-drum: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    moved = problem.stabilise()
+    d = problem.dispersion(points=args.points)
+    L = problem.scene.domain.L
+    lines = stability.report(problem, d, L)
+    modes = stability.periodic_modes(problem, L, d.k_cut) if L and d.k_cut > 0 else None
+    out = prepare_folder(args.out, comm)
+    write_columns(out / "dispersion.csv", {"k": d.k, "sigma": d.sigma}, comm)
+    write_columns(out / "profile.csv", {"x": d.x, "psi_s": d.psi_s, "phi": d.phi}, comm)
+    if comm.rank == 0:
+        from fem_drum import viz
+
+        if moved:
+            print("the Newton state was radially unstable: followed the dynamics off it")
+        print("\n".join(lines))
+        title = f"{Path(args.scene).name}: {d.regime}"
+        viz.save(viz.dispersion_figure(d, title, modes), out / "dispersion.png")
+        print(f"wrote {out}/dispersion.csv, profile.csv, dispersion.png")
+    problem.destroy()
+    return EXIT_OK
+
+
 def _cmd_plot(args) -> int:
     from mpi4py import MPI
 
@@ -341,6 +392,8 @@ def main(argv=None) -> int:
             return _cmd_plot(args)
         if args.command == "ensemble":
             return _cmd_ensemble(args)
+        if args.command == "stability":
+            return _cmd_stability(args)
     except (SceneError, MeshFileError, UnstableStepError) as exc:
         from mpi4py import MPI
 

@@ -170,3 +170,86 @@ def plot_run(folder) -> list:
     ax.set_title("ψ(0, y, t)", fontsize=9)
     save(fig, out / "kymograph.png")
     return written + [out / "frames.png", out / "axial_profiles.png", out / "kymograph.png"]
+
+
+def dispersion_figure(d, title: str = "", modes: dict | None = None, measured=None):
+    """σ_max(k) with k*, k_c and the periodic modes of a drum; ψ_s(x) and the
+    eigenfunction φ(x) of the fastest mode (the radial shape of the bands).
+    ``measured``: an axial wavelength seen in a 2D run, drawn at k = 2π/λ."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    ax.plot(d.k, d.sigma, color="k", lw=1.4, label="σ_max(k)")
+    ax.axhline(0, color="0.7", lw=0.8)
+    if d.k_cut > 0:
+        ax.plot([d.k_star], [d.sigma_star], "o", color="C3", label=f"k* = {d.k_star:.3f}")
+        ax.axvline(d.k_cut, color="0.6", ls=":", lw=1, label=f"k_c = {d.k_cut:.3f}")
+    if modes is not None:
+        ax.plot(modes["k"], modes["sigma"], "s", ms=3.5, mfc="none", color="C0", label="2πn/L")
+    if measured:
+        ax.axvline(
+            2 * np.pi / measured, color="C2", ls="--", lw=1, label=f"2D run: λ = {measured:.3g}"
+        )
+    ax.set_xlabel("axial wavenumber k")
+    ax.set_ylabel("growth rate σ")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    bx.plot(d.x, d.psi_s, color="k", label="ψ_s(x)")
+    bx.plot(d.x, d.phi, color="C3", label="φ(x) at k*" if d.k_cut > 0 else "φ(x)")
+    bx.axhline(0, color="0.8", lw=0.8)
+    bx.set_xlabel("x (radial)")
+    bx.legend(fontsize=7)
+    bx.set_title("static profile and band shape", fontsize=9)
+    return fig
+
+
+def phase_diagram_figure(pd, critical=None, title: str = "", y_name: str = "b", ys=None):
+    """Regimes over (a, y) (y = b, or ``ys`` for stacked rows, e.g. R), contours of λ*
+    and of σ*, the paper's necessary condition (dashed) and the critical drives a_c
+    ({y: [a_c, ...]}, white dots)."""
+    from matplotlib.colors import ListedColormap
+
+    from fem_drum.stability import REGIMES
+
+    fig, ax = plt.subplots(figsize=(7.2, 5.0), constrained_layout=True)
+    ys = pd.b if ys is None else np.asarray(ys)
+    palette = ["#ffffff", "#9ecae1", "#fdae6b", "#c7e9c0", "#d9d9d9", "#636363"]
+    ax.pcolormesh(
+        pd.a,
+        ys,
+        pd.regime,
+        cmap=ListedColormap(palette),
+        vmin=-0.5,
+        vmax=len(REGIMES) - 0.5,
+        shading="nearest",
+    )
+    A, Y = np.meshgrid(pd.a, ys)
+    if np.isfinite(pd.wavelength).sum() > 3:
+        cs = ax.contour(
+            A, Y, pd.wavelength, levels=[15, 20, 25, 30, 40, 60], colors="C3", linewidths=0.8
+        )
+        ax.clabel(cs, fmt="λ*=%g", fontsize=6)
+        cs = ax.contour(
+            A,
+            Y,
+            pd.sigma_star,
+            levels=[1e-3, 3e-3, 1e-2, 3e-2],
+            colors="C0",
+            linewidths=0.8,
+            linestyles="-.",
+        )
+        ax.clabel(cs, fmt="σ*=%g", fontsize=6)
+    ax.contour(A, Y, pd.condition, levels=[0.0], colors="k", linestyles="--", linewidths=1)
+    if critical:
+        pts = np.array([(a, y) for y, roots in critical.items() for a in roots])
+        if pts.size:
+            ax.plot(pts[:, 0], pts[:, 1], "o", ms=3, mfc="w", mec="k", mew=0.6)
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, fc=palette[i], ec="0.5", label=REGIMES[i])
+        for i in sorted(set(pd.regime.ravel().tolist()))
+    ]
+    handles.append(plt.Line2D([], [], color="k", ls="--", label="paper's necessary condition = 0"))
+    handles.append(plt.Line2D([], [], color="k", marker="o", mfc="w", ls="", label="a_c (λ₀ = 0)"))
+    ax.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.9)
+    ax.set_xlabel("drive a")
+    ax.set_ylabel(y_name)
+    ax.set_title(title, fontsize=9)
+    return fig

@@ -318,3 +318,29 @@ def test_fit_laws_recovers_a_logarithm():
     (A, B), _, rms = fits["log"]
     assert abs(A - 3.0) < 1e-6 and abs(B - 2.0) < 1e-6 and rms < 1e-6
     assert fits["power"][2] > rms
+
+
+def test_stability_table_plot_and_rank_independence(tmp_path):
+    """`fem-drum stability` on the Fig. 4 scene: table, CSVs and plot; σ changes sign
+    at the printed band edge; two ranks give the same numbers."""
+    scene = REPO / "scenes" / "fig4_axial.toml"
+    results = {}
+    for ranks in (None, 2):
+        out = tmp_path / f"stab{ranks or 1}"
+        proc = fem_drum("stability", scene, "-o", out, "--points", 8, ranks=ranks, check=True)
+        assert "radial + axial bands" in proc.stdout and "fastest periodic mode" in proc.stdout
+        assert (out / "dispersion.png").stat().st_size > 10_000
+        with open(out / "dispersion.csv") as fh:
+            rows = [(float(r["k"]), float(r["sigma"])) for r in csv.DictReader(fh)]
+        results[ranks] = np.array(rows)
+        kc = float(proc.stdout.split("band edge k_c = ")[1].split()[0])
+        k, s = results[ranks].T
+        assert len(k) == 8 and np.all(s[k < kc] > 0) and np.all(s[k > kc] < 0)
+    assert np.allclose(results[None], results[2], rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("extra", [["--set", "model.a=nan"], ["--points", "2"]])
+def test_stability_bad_input_exits_2(tmp_path, extra):
+    out = tmp_path / "stab"
+    proc = fem_drum("stability", REPO / "scenes" / "fig4_axial.toml", "-o", out, *extra)
+    assert proc.returncode == 2 and "error" in proc.stderr and not out.exists()
