@@ -188,6 +188,9 @@ def dispersion_figure(d, title: str = "", modes: dict | None = None, measured=No
         ax.axvline(
             2 * np.pi / measured, color="C2", ls="--", lw=1, label=f"2D run: λ = {measured:.3g}"
         )
+    if d.k_cut > 0:  # the band, not the steep stable tail
+        ax.set_ylim(-1.5 * d.sigma_star, 1.3 * d.sigma_star)
+        ax.set_xlim(0, min(d.k.max(), 1.3 * d.k_cut))
     ax.set_xlabel("axial wavenumber k")
     ax.set_ylabel("growth rate σ")
     ax.set_title(title, fontsize=9)

@@ -51,3 +51,17 @@ def test_axial_demo_short(tmp_path):
     with open(out / "timeseries.csv") as fh:
         t = np.array([float(r["t"]) for r in csv.DictReader(fh)])
     assert t[0] == 0 and t[-1] == 150 and np.all(np.diff(t) > 0)
+
+
+def test_phase_diagram_demo_short(tmp_path):
+    out = tmp_path / "phase"
+    run_demo("phase_diagram.py", "--short", "--out", str(out))
+    for name in ("phase_ab", "phase_aR", "fig4_dispersion"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+        assert (out / f"{name}.csv").stat().st_size > 100
+    with open(out / "phase_ab.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    regimes = {int(float(r["regime"])) for r in rows}
+    assert {0, 1, 2} <= regimes  # homogeneous, radial only and banded points all occur
+    text = (out / "summary.txt").read_text()
+    assert "a = 0.1, b = 0.9, R = 4: radial only" in text and "λ* =" in text
