@@ -139,7 +139,7 @@ class RadialStability:
         self.mesh = build_mesh(self.domain, comm)
         model = self.scene.model
         self.c_follows_a = model.c is None
-        base = Physics.from_scene(model, self.domain.R)
+        base = Physics.from_scene(model, self.domain)
         self._constants = {
             n: fem.Constant(self.mesh, PETSc.ScalarType(getattr(base, n))) for n in ("a", "b", "c")
         }
@@ -635,9 +635,11 @@ class _BorderedAssembler:
         A.assemble()
         return A
 
-    def update(self, alpha: float):
+    def update(self, alpha: float, adjust=None):
         d = self.du.getArray(readonly=True)
         self.u.x.array[: self.n] -= alpha * d[: self.n]
+        if adjust is not None:
+            adjust(self.u.x.array)
         dmu = self.p.comm.bcast(float(d[self.n]) if self.owns_mu else None, root=self.mu_rank)
         self.p.mu -= alpha * dmu
         self.u.x.scatter_forward()
