@@ -39,6 +39,9 @@ class Case:
     solver: dict = field(default_factory=dict)
     fd: bool = True  # also run the explicit FD reference (1D only)
     slow: bool = False  # only under `make test-extremes`
+    expect: str = "held"  # or "refused" (bad input) / "failed" (stopped with a reason)
+    because: str = ""  # regular expression the refusal or failure message must match
+    fd_expect: str = "held"
 
     def scene(self) -> Scene:
         domain = {"R": 4.0, "h": 0.2, **self.domain}
@@ -60,8 +63,12 @@ CASES = [
     Case("a0", "no radial drive, b < 1: the mixture relaxes", model={"a": 0.0}),
     Case("a1e-4", "weak drive", model={"a": 1e-4}),
     Case("a0.1", "strong drive", model={"a": 0.1}),
-    Case("a0.2", "saturating drive", model={"a": 0.2}),
-    Case("a0.5", "saturation: ψ within 1e-6 of ±1", model={"a": 0.5}),
+    Case("a0.2", "saturating drive, h = 0.1", model={"a": 0.2}, domain={"h": 0.1}),
+    Case("a0.2h0.05", "saturating drive, h = 0.05", model={"a": 0.2}, domain={"h": 0.05}),
+    Case("a0.2h0.2", "saturating drive, interfaces under-resolved", model={"a": 0.2},
+         expect="failed", because="reached ±1 to double precision"),
+    Case("a0.5", "saturation beyond double precision", model={"a": 0.5},
+         expect="failed", because="reached ±1 to double precision", fd_expect="failed"),
     Case("a-0.03", "reversed drive: glass-rich centre", model={"a": -0.03}),
     # the quadratic coefficient b
     Case("b0", "no ψ² destabilisation", model={"b": 0.0}),
@@ -77,7 +84,9 @@ CASES = [
     Case("mean-0.99", "1 % steel", initial={"mean": -0.99, "amplitude": 0.005}),
     Case("amp0.999", "initial values within 1e-3 of ±1", initial={"amplitude": 0.999}),
     Case("pure", "a uniform initial state, no noise", initial={"amplitude": 0.0}),
-    Case("pure1", "ψ ≡ 1 (a single species)", initial={"mean": 1.0, "amplitude": 0.0}),
+    Case("pure1", "ψ ≡ 1 (a single species)", initial={"mean": 1.0, "amplitude": 0.0},
+         expect="refused", because=r"initial.mean = 1.0 .* must lie in \(-1, 1\)",
+         fd_expect="refused"),
     # discretisation
     Case("h0.02", "h far below the interface width", domain={"h": 0.02}, slow=True),
     Case("h2", "h far above the interface width (4 cells)", domain={"h": 2.0}),
@@ -92,7 +101,8 @@ CASES = [
     Case("tol0.1", "adaptive, tol = 0.1", time={"tol": 0.1, "rtol": 0.1, "dt_max": 1e4}),
     # geometry and long times
     Case("R0.25", "a thin drum", domain={"R": 0.25, "h": 0.025}),
-    Case("R32", "a wide drum (a R² = 31)", domain={"R": 32.0, "h": 0.5}),
+    Case("R32", "a wide drum (a R² = 31)", domain={"R": 32.0, "h": 0.5},
+         expect="failed", because="reached ±1 to double precision", fd_expect="failed"),
     Case("t1e6", "1D to t = 1e6", time={"t_end": 1e6, "dt_max": 1e5}, slow=True),
     Case("L2cells", "2D, L = 2 cells", domain={"L": 1.0, "h": 0.5}, fd=False),
     Case("L4cells", "2D, L = 4 cells, bands cannot fit", domain={"L": 2.0, "h": 0.5}, fd=False),
@@ -119,6 +129,7 @@ class Outcome:
     wall: float = 0.0
     t: float = 0.0  # time reached
     finite: bool = True
+    dts: np.ndarray | None = None  # the accepted steps
     psi: np.ndarray | None = None
     x: np.ndarray | None = None
 
@@ -153,6 +164,7 @@ def run_fem(case: Case, comm=MPI.COMM_WORLD) -> Outcome:
         wall=time.perf_counter() - start,
         t=float(sim.t),
         finite=bool(np.all(np.isfinite(sim.u.x.array))),
+        dts=h["dt"][1:],
         psi=psi,
         x=x,
     )

@@ -253,9 +253,10 @@ class NewtonSolver:
         if not hit:
             return ""
         return (
-            f"ψ reached ±1 to double precision at {hit} degree(s) of freedom: the state "
-            "the drive pushes towards lies closer to ±1 than 1e-16 (artanh is infinite "
-            "there); a smaller a·R² or |b| keeps it representable"
+            f"ψ reached ±1 to double precision at {hit} degree(s) of freedom (artanh is "
+            "infinite there): either the solution itself comes closer to ±1 than 1e-16 "
+            "(a strong drive a·R², c·R² or b: reduce it) or the mesh under-resolves the "
+            "interfaces and overshoots (refine h)"
         )
 
     def destroy(self):

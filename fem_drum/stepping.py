@@ -196,6 +196,13 @@ class Simulation:
         energy = self.energy() if energy is None else energy
         return StepRecord(self.t, dt, self.mass(), energy, lo, hi, its, rejected, wall)
 
+    def _closest_approach(self) -> str:
+        """Where the current state is closest to ψ = ±1 (for failure messages)."""
+        coords, values = self.gather()
+        k = int(np.argmax(np.abs(values)))
+        where = ", ".join(f"{n} = {c:.4g}" for n, c in zip("xy", coords[k]))
+        return f"closest to ±1: 1 − |ψ| = {1 - abs(values[k]):.2g} at {where}"
+
     def _energy_slack(self) -> float:
         """Energy changes below |Ω| (1 + max|μ|) stol are below what Newton resolves."""
         mu = self.u.x.array[self._mu_map]
@@ -269,7 +276,7 @@ class Simulation:
                     raise StepFailure(
                         f"time step rejected at t = {self.t:.6g}: {reason} "
                         f"even with dt = {2 * step:.3g} (time.dt_min = {tcfg.dt_min:.3g}); "
-                        f"{len(self.records)} records kept"
+                        f"{len(self.records)} records kept; {self._closest_approach()}"
                     )
             self._last_increment = (self.u.x.array[self._psi_owned] - previous, step)
             record = self._record(step, its, rejected, _time.perf_counter() - start, energy)

@@ -1,0 +1,191 @@
+"""The stress suite: every extreme case of benchmarks/extremes.py, on the FEM solver
+and on the FD reference, either holds — finite, strictly inside (−1, 1), mass
+conserved, free energy non-increasing — or stops with the specific reason, keeping the
+last good state.  The fast cases run in `make test`, all under `make test-extremes`."""
+
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import extremes  # noqa: E402
+
+from fem_drum.reference import static as st  # noqa: E402
+from fem_drum.stepping import Simulation  # noqa: E402
+
+# ∫ψ is conserved exactly by the discrete equations (v = 1 is a test function); what
+# is left is rounding, summed over the steps
+MASS_TOL = 1e-12
+
+
+def marks(case):
+    m = [pytest.mark.extreme]
+    if case.slow:
+        m.append(pytest.mark.slow)
+    if case.domain.get("L"):
+        m.append(pytest.mark.mpi)
+    return m
+
+
+CASES = [pytest.param(c, id=c.name, marks=marks(c)) for c in extremes.CASES]
+FD_CASES = [
+    pytest.param(c, id=c.name, marks=marks(c))
+    for c in extremes.CASES
+    if c.fd and not c.domain.get("L")
+]
+
+
+@pytest.fixture(scope="module")
+def outcomes():
+    """FEM outcomes, computed once per case (the physics checks reuse them)."""
+    cache = {}
+
+    def get(case, comm):
+        if case.name not in cache:
+            cache[case.name] = extremes.run_fem(case, comm)
+        return cache[case.name]
+
+    return get
+
+
+def check_held(out, label, mass_tol=MASS_TOL):
+    assert out.finite, f"{label}: non-finite values"
+    assert out.closest > 0, f"{label}: ψ reached ±1 (1 − |ψ| = {out.closest})"
+    assert np.all(np.abs(out.psi) < 1), f"{label}: final ψ outside (−1, 1)"
+    assert out.mass_drift <= mass_tol, f"{label}: mass drift {out.mass_drift:.2e}"
+
+
+def mean_of(out):
+    """⟨ψ⟩ of a 1D P1 field from its nodal values (the trapezoidal rule is exact)."""
+    x = out.x[:, 0]
+    return np.trapezoid(out.psi, x) / (x[-1] - x[0])
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_fem_holds_or_stops_with_the_reason(case, comm, outcomes):
+    out = outcomes(case, comm)
+    assert out.status == case.expect, f"{case.name}: {out.status}: {out.message}"
+    if case.expect == "refused":
+        assert re.search(case.because, out.message), out.message
+        return
+    # held or failed, the state kept is a good one
+    check_held(out, case.name)
+    # backward Euler's energy law, enforced step by step (a rise is a rejected step)
+    assert out.energy_rise <= out.energy_slack, (out.energy_rise, out.energy_slack)
+    if case.expect == "failed":
+        assert re.search(case.because, out.message), out.message
+        assert "closest to ±1" in out.message and out.t < case.scene().time.t_end
+    else:
+        assert out.t == case.scene().time.t_end
+
+
+@pytest.mark.parametrize("case", FD_CASES)
+def test_fd_reference_holds_or_stops_with_the_reason(case):
+    out = extremes.run_fd(case)
+    assert out.status == case.fd_expect, f"{case.name}: {out.status}: {out.message}"
+    if out.status == "held":
+        # explicit steps: the flux form conserves the sum exactly up to one rounding
+        # (≤ ε max|ψ|) per step
+        check_held(out, case.name + " (FD)", mass_tol=max(MASS_TOL, out.steps * 2.2e-16))
+    elif out.status == "failed":
+        assert "ψ left (-1, 1)" in out.message
+    else:
+        assert re.search(case.because, out.message)
+
+
+# ---------------------------------------------------------------- what the physics says
+
+
+def first_mode_rate(R, b):
+    """Slowest decay rate of the homogeneous state at a = 0: the first Neumann mode
+    cos(π(x + R)/2R), σ = −k²(1 − b + k²)."""
+    k = np.pi / (2 * R)
+    return -(k**2) * (1 - b + k**2)
+
+
+@pytest.mark.extreme
+def test_no_drive_relaxes_at_the_slowest_mode_rate(comm, outcomes):
+    case = extremes.BY_NAME["a0"]
+    out = outcomes(case, comm)
+    sc = case.scene()
+    # backward Euler damps a mode of rate σ by 1/(1 − σ Δt) per step (less than the
+    # exact e^(σ Δt)); the noise's share of the slowest mode is at most 4/π its amplitude
+    sigma = first_mode_rate(sc.domain.R, sc.model.b)
+    bound = 4 / np.pi * sc.initial.amplitude * np.prod(1 / (1 - sigma * out.dts))
+    # it relaxes to the uniform state at the noise's own mean
+    assert np.max(np.abs(out.psi - mean_of(out))) < bound
+
+
+@pytest.mark.extreme
+@pytest.mark.parametrize("name", ["a1e-4", "a0.1", "a-0.03"])
+def test_driven_runs_reach_the_static_profile(name, comm, outcomes):
+    """The end state (t = 200, many relaxation times) is the BVP's static profile at the
+    run's mean, to the P1 error of the mesh: (h/ℓ)² relative with the interface scale
+    ℓ ≥ 1/2 here.  a < 0 (with c = a) is the reversed drive: glass-rich centre."""
+    case = extremes.BY_NAME[name]
+    out = outcomes(case, comm)
+    sc = case.scene()
+    ref = st.solve_static(sc.model.a, sc.model.b, sc.domain.R, mean=mean_of(out))
+    x = out.x[:, 0]
+    if sc.model.a < 0:
+        assert ref(0.0) < 0 and out.psi[np.argmin(np.abs(x))] < 0
+    err = np.max(np.abs(out.psi - ref(x)))
+    h = sc.domain.h
+    assert err <= (2 * h) ** 2 * np.max(np.abs(ref(x))), err
+
+
+@pytest.mark.extreme
+def test_saturation_comes_within_1e_6_of_the_bounds(comm, outcomes):
+    """a = 0.5 at R = 4: before the solver stops, ψ is within 1e-6 of ±1 and still
+    strictly inside."""
+    out = outcomes(extremes.BY_NAME["a0.5"], comm)
+    assert 0 < out.closest < 1e-6
+
+
+@pytest.mark.extreme
+def test_spinodal_b_separates_to_the_binodal(comm, outcomes):
+    """b = 3: the walls' values approach ±ψ* with artanh ψ* = b ψ* (ψ* = 0.9949)."""
+    out = outcomes(extremes.BY_NAME["b3"], comm)
+    from scipy.optimize import brentq
+
+    star = brentq(lambda p: np.arctanh(p) - 3.0 * p, 0.5, 1 - 1e-12)
+    assert np.max(np.abs(out.psi)) > star - 0.05
+
+
+@pytest.mark.extreme
+def test_huge_fixed_step_lands_on_the_steady_state(comm, outcomes):
+    """Backward Euler with Δt = 1e4 is Newton on the steady problem: ten steps end on
+    the relaxed state of the same mesh."""
+    case = extremes.BY_NAME["dt1e4"]
+    out = outcomes(case, comm)
+    sim = Simulation(case.scene(), comm)
+    sim.relax(tol=1e-12)
+    _, psi = sim.gather()
+    sim.close()
+    assert np.max(np.abs(out.psi - psi)) < 1e-8
+
+
+@pytest.mark.extreme
+@pytest.mark.mpi
+@pytest.mark.parametrize("name", ["L2cells", "L4cells"])
+def test_short_drums_stay_axially_uniform(name, comm, outcomes):
+    """With L far below the band wavelength no axial mode grows: the field becomes
+    y-independent (its spread along y decays from the noise amplitude)."""
+    out = outcomes(extremes.BY_NAME[name], comm)
+    xy, psi = out.x, out.psi
+    keys = np.round(xy[:, 0], 9)
+    spread = max(np.ptp(psi[keys == k]) for k in np.unique(keys))
+    assert spread < 1e-6
+
+
+@pytest.mark.extreme
+def test_saturating_drive_converges_under_refinement(comm, outcomes):
+    """a = 0.2: the closest approach to +1 (≈ 1.6e-4, where the BVP solver of the
+    reference exceeds its node budget) is mesh-converged: h = 0.1 and 0.05 agree to
+    the P1 error, (h/ℓ)² = 4 % relative with ℓ = 1/2."""
+    coarse = outcomes(extremes.BY_NAME["a0.2"], comm)
+    fine = outcomes(extremes.BY_NAME["a0.2h0.05"], comm)
+    assert abs(coarse.closest - fine.closest) <= 0.04 * fine.closest
