@@ -109,7 +109,7 @@ CASES = [
 ]
 # fmt: on
 BY_NAME = {c.name: c for c in CASES}
-FD_STEPS = 1_000_000
+FD_STEPS = 200_000
 
 
 @dataclass
@@ -174,7 +174,7 @@ def run_fem(case: Case, comm=MPI.COMM_WORLD) -> Outcome:
 
 def run_fd(case: Case) -> Outcome:
     """The explicit FD reference on the same 1D case, at 0.9 × its stability limit
-    (it has no implicit steps to offer), to the case's end time, 20 time units or
+    (it has no implicit steps to offer), to the case's end time, 5 time units or
     FD_STEPS steps, whichever comes first (Δt ≲ Δx⁴/8: at Δx = 0.025 the limit is
     5e-8)."""
     start = time.perf_counter()
@@ -188,7 +188,7 @@ def run_fd(case: Case) -> Outcome:
     xc = fd.grid(d.R, n)
     psi0 = scene.initial.evaluate(np.vstack([xc, 0 * xc, 0 * xc]), d)
     limit = fd.stability_limit(p, 2 * d.R / n)
-    t_end = min(scene.time.t_end, 20.0, FD_STEPS * 0.9 * limit)
+    t_end = min(scene.time.t_end, 5.0, FD_STEPS * 0.9 * limit)
     try:
         (psi,) = fd.simulate_1d(psi0, p, [t_end])
     except (FloatingPointError, fd.UnstableStepError) as exc:
