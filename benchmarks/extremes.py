@@ -106,6 +106,12 @@ CASES = [
     Case("t1e6", "1D to t = 1e6", time={"t_end": 1e6, "dt_max": 1e5}, slow=True),
     Case("L2cells", "2D, L = 2 cells", domain={"L": 1.0, "h": 0.5}, fd=False),
     Case("L4cells", "2D, L = 4 cells, bands cannot fit", domain={"L": 2.0, "h": 0.5}, fd=False),
+    Case("2D-b3", "2D, strong phase separation", domain={"L": 32.0, "h": 0.25},
+         model={"b": 3.0}, fd=False, slow=True),
+    Case("2D-amp0.999", "2D, initial values within 1e-3 of ±1", domain={"L": 32.0, "h": 0.25},
+         initial={"amplitude": 0.999}, fd=False, slow=True),
+    Case("2D-dt1e4", "2D, fixed Δt = 1e4", domain={"L": 32.0, "h": 0.5},
+         time={"dt": 1e4, "t_end": 1e5, "adaptive": False, "dt_max": None}, fd=False, slow=True),
 ]
 # fmt: on
 BY_NAME = {c.name: c for c in CASES}
