@@ -671,19 +671,22 @@ class PhaseDiagram:
         """Flat columns (one row per (a, b) point) for CSV output."""
         A, Bg = np.meshgrid(self.a, self.b)
         cols = {"a": A.ravel(), "b": Bg.ravel()}
-        for name in (
-            "regime",
-            "sigma_star",
-            "wavelength",
-            "k_cut",
-            "lambda0",
-            "mu_slope",
-            "condition",
-            "radial_rate",
-            "psi_centre",
-        ):
+        for name in ("regime", *_DIAGRAM_FIELDS):
             cols[name] = getattr(self, name).ravel().astype(float)
         return cols
+
+
+# the per-point quantities of a phase diagram besides its regime
+_DIAGRAM_FIELDS = (
+    "sigma_star",
+    "wavelength",
+    "k_cut",
+    "lambda0",
+    "mu_slope",
+    "condition",
+    "radial_rate",
+    "psi_centre",
+)
 
 
 def stack(diagrams: list[PhaseDiagram]) -> PhaseDiagram:
@@ -714,19 +717,7 @@ def phase_diagram(
     b_values = np.asarray(b_values, dtype=float)
     prob = RadialStability(scene, comm)
     shape = (b_values.size, a_values.size)
-    out = {
-        n: np.full(shape, np.nan)
-        for n in (
-            "sigma_star",
-            "wavelength",
-            "k_cut",
-            "lambda0",
-            "mu_slope",
-            "condition",
-            "radial_rate",
-            "psi_centre",
-        )
-    }
+    out = {n: np.full(shape, np.nan) for n in _DIAGRAM_FIELDS}
     regime = np.zeros(shape, dtype=int)
     for i, b in enumerate(b_values):
         guess = None
