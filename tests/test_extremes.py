@@ -158,9 +158,12 @@ def test_spinodal_b_separates_to_the_binodal(comm, outcomes):
 @pytest.mark.extreme
 def test_huge_fixed_step_lands_on_the_steady_state(comm, outcomes):
     """Backward Euler with Δt = 1e4 is Newton on the steady problem: ten steps end on
-    the relaxed state of the same mesh."""
+    the relaxed state of the same mesh, without a rejected step (taking the Newton
+    steps that would cross ±1 in artanh ψ; with the fraction to the boundary alone, 8
+    of these steps were rejected)."""
     case = extremes.BY_NAME["dt1e4"]
     out = outcomes(case, comm)
+    assert out.rejected == 0
     sim = Simulation(case.scene(), comm)
     sim.relax(tol=1e-12)
     _, psi = sim.gather()
@@ -189,3 +192,30 @@ def test_saturating_drive_converges_under_refinement(comm, outcomes):
     coarse = outcomes(extremes.BY_NAME["a0.2"], comm)
     fine = outcomes(extremes.BY_NAME["a0.2h0.05"], comm)
     assert abs(coarse.closest - fine.closest) <= 0.04 * fine.closest
+
+
+@pytest.mark.extreme
+def test_saturating_run_stops_with_the_reason_and_keeps_its_state(tmp_path):
+    """`fem-drum run` on the a = 0.5 case: exit 1, the reason on the console, and the
+    last good state (inside (−1, 1), before the failure time) in the checkpoint."""
+    import json
+    import subprocess
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(
+        "[domain]\nR = 4.0\nh = 0.2\n[model]\na = 0.5\nb = 0.9\n[initial]\nseed = 1\n"
+        "[time]\ndt = 0.01\nt_end = 5.0\nadaptive = true\n"
+    )
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "reached ±1 to double precision" in proc.stdout
+    state = json.loads((out / "checkpoint.bp" / "state.json").read_text())
+    series = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    assert 0 < state["t"] < 5.0 and state["t"] == pytest.approx(series["t"][-1])
+    assert series["psi_max"].max() < 1 and series["psi_min"].min() > -1
