@@ -37,7 +37,7 @@ class Case:
     initial: dict = field(default_factory=dict)
     time: dict = field(default_factory=dict)
     solver: dict = field(default_factory=dict)
-    fd: bool = True  # also run the explicit FD reference (1D only)
+    fd: bool = True  # also run the explicit FD reference
     slow: bool = False  # only under `make test-extremes`
     expect: str = "held"  # or "refused" (bad input) / "failed" (stopped with a reason)
     because: str = ""  # regular expression the refusal or failure message must match
@@ -104,14 +104,14 @@ CASES = [
     Case("R32", "a wide drum (a R² = 31)", domain={"R": 32.0, "h": 0.5},
          expect="failed", because="reached ±1 to double precision", fd_expect="failed"),
     Case("t1e6", "1D to t = 1e6", time={"t_end": 1e6, "dt_max": 1e5}, slow=True),
-    Case("L2cells", "2D, L = 2 cells", domain={"L": 1.0, "h": 0.5}, fd=False),
-    Case("L4cells", "2D, L = 4 cells, bands cannot fit", domain={"L": 2.0, "h": 0.5}, fd=False),
+    Case("L2cells", "2D, L = 2 cells", domain={"L": 1.0, "h": 0.5}),
+    Case("L4cells", "2D, L = 4 cells, bands cannot fit", domain={"L": 2.0, "h": 0.5}),
     Case("2D-b3", "2D, strong phase separation", domain={"L": 32.0, "h": 0.25},
-         model={"b": 3.0}, fd=False, slow=True),
+         model={"b": 3.0}, slow=True),
     Case("2D-amp0.999", "2D, initial values within 1e-3 of ±1", domain={"L": 32.0, "h": 0.25},
-         initial={"amplitude": 0.999}, fd=False, slow=True),
+         initial={"amplitude": 0.999}, slow=True),
     Case("2D-dt1e4", "2D, fixed Δt = 1e4", domain={"L": 32.0, "h": 0.5},
-         time={"dt": 1e4, "t_end": 1e5, "adaptive": False, "dt_max": None}, fd=False, slow=True),
+         time={"dt": 1e4, "t_end": 1e5, "adaptive": False, "dt_max": None}, slow=True),
 ]
 # fmt: on
 BY_NAME = {c.name: c for c in CASES}
@@ -179,7 +179,7 @@ def run_fem(case: Case, comm=MPI.COMM_WORLD) -> Outcome:
 
 
 def run_fd(case: Case) -> Outcome:
-    """The explicit FD reference on the same 1D case, at 0.9 × its stability limit
+    """The explicit FD reference on the same case (1D or 2D), at 0.9 × its stability limit
     (it has no implicit steps to offer), to the case's end time, 5 time units or
     FD_STEPS steps, whichever comes first (Δt ≲ Δx⁴/8: at Δx = 0.025 the limit is
     5e-8)."""
@@ -191,12 +191,25 @@ def run_fd(case: Case) -> Outcome:
     m, d = scene.model, scene.domain
     p = fd.Params(d.R, m.a, m.b, m.c_value, m.d, m.e)
     n = round(2 * d.R / d.h)
-    xc = fd.grid(d.R, n)
-    psi0 = scene.initial.evaluate(np.vstack([xc, 0 * xc, 0 * xc]), d)
-    limit = fd.stability_limit(p, 2 * d.R / n)
+    if d.L is None:
+        xc = fd.grid(d.R, n)
+        psi0 = scene.initial.evaluate(np.vstack([xc, 0 * xc, 0 * xc]), d)
+        limit = fd.stability_limit(p, 2 * d.R / n)
+    else:  # cell centres of an n × ny grid, periodic in y
+        ny = round(d.L / d.h)
+        xg, yg = fd.grid(d.R, n, d.L, ny)
+        X, Y = np.meshgrid(xg, yg, indexing="ij")
+        pts = np.vstack([X.ravel(), Y.ravel(), 0 * X.ravel()])
+        psi0 = scene.initial.evaluate(pts, d).reshape(X.shape)
+        limit = fd.stability_limit(p, 2 * d.R / n, d.L / ny)
+        xc = np.column_stack([X.ravel(), Y.ravel()])
     t_end = min(scene.time.t_end, 5.0, FD_STEPS * 0.9 * limit)
     try:
-        (psi,) = fd.simulate_1d(psi0, p, [t_end])
+        if d.L is None:
+            (psi,) = fd.simulate_1d(psi0, p, [t_end])
+        else:
+            (psi,) = fd.simulate_2d(psi0, p, d.L, [t_end])
+            psi = psi.ravel()
     except (FloatingPointError, fd.UnstableStepError) as exc:
         return Outcome("failed", str(exc), wall=time.perf_counter() - start)
     mass_drift = abs(psi.mean() - psi0.mean())

@@ -31,10 +31,11 @@ def marks(case):
 
 
 CASES = [pytest.param(c, id=c.name, marks=marks(c)) for c in extremes.CASES]
+# the FD reference is serial NumPy: no `mpi` mark
 FD_CASES = [
-    pytest.param(c, id=c.name, marks=marks(c))
+    pytest.param(c, id=c.name, marks=[pytest.mark.extreme] + ([pytest.mark.slow] if c.slow else []))
     for c in extremes.CASES
-    if c.fd and not c.domain.get("L")
+    if c.fd
 ]
 
 
