@@ -76,7 +76,7 @@ class PlainAssembler:
             obj.destroy()
 
 
-class MPCAssembler:
+class MPCAssembler(PlainAssembler):
     """Assembles F and J with a dolfinx_mpc MultiPointConstraint (periodic axis).
 
     Slave rows of J are identity and slave entries of F zero, so δ vanishes on slaves;
@@ -103,15 +103,8 @@ class MPCAssembler:
         return self.A
 
     def update(self, alpha: float, adjust=None):
-        self.u.x.petsc_vec.axpy(-alpha, self.du)
-        if adjust is not None:
-            adjust(self.u.x.array)
-        self.u.x.scatter_forward()
+        super().update(alpha, adjust)
         self.mpc.backsubstitution(self.u)
-
-    def destroy(self):
-        for obj in (self.A, self.b, self.du):
-            obj.destroy()
 
 
 class NewtonSolver:

@@ -118,23 +118,23 @@ def offscreen_display():
         proc.wait(timeout=10)
 
 
-def render_frames(folder, path, times=None, width: int = 1600) -> list[float]:
+def render_frames(folder, path, times=None, width: int = 1600, fields=None) -> list[float]:
     """Fig. 4 frames rendered with pyvista (VTK) from the run's fields: one strip
     per output time, the axis y across, x up, ψ > 0 (S-rich) black, on the finite-element
-    mesh itself (no resampling).  Returns the times drawn."""
+    mesh itself (no resampling).  ``fields``: what :func:`read_fields` returned for
+    ``folder``, if the caller has it already.  Returns the times drawn."""
     # The arrays are read with h5py rather than VTK's XDMF reader, which is collective
     # under MPI (it would wait for ranks that do not render).
-    import h5py
     import pyvista as pv
 
-    available, points, fields = read_fields(folder)
-    times = available if times is None else [t for t in available if t in set(times)]
+    available, points, fields = read_fields(folder) if fields is None else fields
+    wanted = set(available if times is None else times)
+    times = [t for t in available if t in wanted]
     if not times:
         raise ValueError(f"{folder}/fields.xdmf holds none of the requested times")
     if points.shape[1] == 1 or np.ptp(points[:, 1]) == 0.0:
         raise ValueError(f"{folder} is a radial (1D) run: there are no axial frames")
-    with h5py.File(Path(folder) / "fields.h5", "r") as h5:
-        cells = np.asarray(h5["Mesh/topology"])
+    cells = read_cells(folder)
     kind = pv.CellType.TRIANGLE if cells.shape[1] == 3 else pv.CellType.QUAD
     swapped = np.column_stack([points[:, 1], points[:, 0], np.zeros(len(points))])
     meshes = []
@@ -188,6 +188,15 @@ def read_fields(folder):
             for name in ("psi", "mu")
         }
     return times, points, fields
+
+
+def read_cells(folder) -> np.ndarray:
+    """The cells (vertex indices into the points of :func:`read_fields`) of a run's
+    fields.h5."""
+    import h5py
+
+    with h5py.File(Path(folder) / "fields.h5", "r") as h5:
+        return np.asarray(h5["Mesh/topology"])
 
 
 def read_timeseries(folder) -> dict[str, np.ndarray]:
@@ -247,7 +256,8 @@ def plot_run(folder) -> list:
         written.append(out / "timeseries.png")
     if not (folder / "fields.xdmf").exists():
         return written
-    times, points, fields = read_fields(folder)
+    data = read_fields(folder)
+    times, points, fields = data
     if points.shape[1] == 1 or np.allclose(points[:, 1:], 0.0):
         fig, ax = radial_figure("ψ(x) at the output times", xlabel="x" + lu)
         order = np.argsort(points[:, 0])
@@ -263,7 +273,7 @@ def plot_run(folder) -> list:
         x, y, g = to_grid(points, psi, R, L)
         grids.append(g)
     try:
-        render_frames(folder, out / "frames.png")
+        render_frames(folder, out / "frames.png", fields=data)
     except (ImportError, RenderingUnavailable) as exc:
         import sys
 

@@ -8,10 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-import h5py
 import matplotlib.image
 import numpy as np
 import pytest
+
+from fem_drum.viz import read_cells, read_fields
 
 REPO = Path(__file__).resolve().parent.parent
 CLIENT = Path(__file__).resolve().parent / "clients" / "paraview_client.py"
@@ -64,15 +65,10 @@ def run(request, tmp_path_factory):
 
 
 def written(folder):
-    """What the run wrote, read straight from the HDF5 file."""
-    with h5py.File(folder / "fields.h5", "r") as h5:
-        geometry = np.asarray(h5["Mesh/geometry"])
-        topology = np.asarray(h5["Mesh/topology"])
-        fields = {
-            name: [np.asarray(h5[f"Function/{name}/{k}"]).ravel() for k in range(len(TIMES))]
-            for name in ("psi", "mu")
-        }
-    return geometry, topology, fields
+    """What the run wrote, read straight from the HDF5 file (h5py, not VTK)."""
+    times, geometry, fields = read_fields(folder)
+    assert times == TIMES
+    return geometry, read_cells(folder), fields
 
 
 def black_fraction_bounds(geometry, topology, psi):
