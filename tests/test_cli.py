@@ -516,6 +516,19 @@ def test_log_view_prints_petsc_log_without_error(tmp_path):
     assert "Event                Count" in proc.stdout and "KSPSolve" in proc.stdout
 
 
+def test_log_view_and_unused_options_from_petsc_options(tmp_path):
+    """PETSC_OPTIONS is PETSc's own channel: -log_view there prints the log, and an
+    option nobody read is reported at the end of the run (PETSc's default
+    -options_left), without -options_left being asked for."""
+    scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n[time]\nt_end = 0.05\n")
+    env = {**os.environ, "PETSC_OPTIONS": "-log_view -fem_drum_ksp_typo gmres"}
+    proc = fem_drum("run", scene, "-o", tmp_path / "o", env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "PETSC ERROR" not in proc.stdout + proc.stderr
+    assert "KSPSolve" in proc.stdout
+    assert "Option left: name:-fem_drum_ksp_typo value: gmres source: environment" in proc.stdout
+
+
 def test_quiet_silences_status_lines_but_not_tables(tmp_path):
     scene = write_scene(tmp_path / "s.toml", "[domain]\nR = 4.0\nh = 0.5\n")
     new = tmp_path / "fast.toml"
