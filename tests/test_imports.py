@@ -66,3 +66,21 @@ def test_the_blocker_blocks():
     """The check above can fail: with DOLFINx blocked, importing it fails."""
     proc = import_blocked("dolfinx.fem", FENICSX)
     assert proc.returncode != 0 and "blocked in this test" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "statement",
+    ["from fem_drum.timestepping import Simulation", "from fem_drum.discretisation import *"],
+)
+def test_without_dolfinx_the_error_says_how_to_get_it(statement):
+    """Without DOLFINx the heavy modules fail with fem-drum's message (which names
+    scripts/fenicsx-env), not with a bare ImportError from deep inside."""
+    code = BLOCKER.format(blocked=FENICSX, module="fem_drum").replace(
+        "importlib.import_module('fem_drum')", statement
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert proc.returncode != 0
+    assert "fem-drum needs DOLFINx >= 0.9" in proc.stderr, proc.stderr
+    assert "scripts/fenicsx-env" in proc.stderr

@@ -7,6 +7,9 @@ needs NumPy only; the rest needs DOLFINx."""
 
 def __getattr__(name):  # Simulation & co. on demand: the controller stays light
     if name in ("Simulation", "StepFailure", "StepRecord"):
+        from fem_drum.parallel import require_dolfinx
+
+        require_dolfinx()  # the friendly message, before simulation imports dolfinx
         from fem_drum.timestepping import simulation
 
         return getattr(simulation, name)
