@@ -225,8 +225,10 @@ def test_kill_and_restart_gives_the_uninterrupted_result(tmp_path):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    # the random moment is counted from the first step on (start-up time varies with load)
-    while not (out / "timeseries.csv").exists() and proc.poll() is None:
+    # the random moment is counted from the first complete checkpoint (t = 0, an output
+    # time) on: start-up time varies with load, and a run killed before its first
+    # checkpoint is refused a restart (tests/test_restart.py covers that case)
+    while not (out / "checkpoint.bp" / "state.json").exists() and proc.poll() is None:
         time.sleep(0.02)
     started = time.perf_counter()
     time.sleep(delay)
