@@ -141,22 +141,42 @@ class Discretisation:
     def project_mu(self, psi0: fem.Function, local, grad_psi=None) -> fem.Function:
         """μ₀, the L² projection of ``local`` − ∇²ψ₀ (``local`` a UFL expression,
         the formulation's f′(ψ₀) or its log-free counterpart), by a direct solve.
-        ``grad_psi``: ∇ψ₀ as UFL where ``psi0`` holds another unknown (default ∇psi0)."""
+        ``grad_psi``: ∇ψ₀ as UFL where ``psi0`` holds another unknown (default ∇psi0).
+
+        On a periodic domain the projection is made on the constrained space (the same
+        periodic constraint as the state's): ∫ ∇ψ₀·∇w is then the weak −∇²ψ₀ across
+        the seam y = 0 ≡ L too, where the unconstrained projection had the natural
+        boundary term of a wall instead (μ₀ jumped by about 1 at the seam)."""
         from dolfinx.fem.petsc import LinearProblem
 
-        m, w = ufl.TrialFunction(self.mu_space), ufl.TestFunction(self.mu_space)
-        dx = self.dx
         grad = ufl.grad(psi0) if grad_psi is None else grad_psi
-        rhs = (local * w + ufl.inner(grad, ufl.grad(w))) * dx
+        dx = self.dx
         lu = "mumps" if self.comm.size > 1 else "petsc"
-        problem = LinearProblem(
-            m * w * dx,
-            rhs,
-            bcs=[],
-            petsc_options={"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": lu},
-        )
+        options = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": lu}
+        if self.mpc is not None:
+            return self._project_mu_periodic(local, grad, options)
+        m, w = ufl.TrialFunction(self.mu_space), ufl.TestFunction(self.mu_space)
+        rhs = (local * w + ufl.inner(grad, ufl.grad(w))) * dx
+        problem = LinearProblem(m * w * dx, rhs, bcs=[], petsc_options=options)
         mu0 = problem.solve()
         problem.solver.destroy()
+        return mu0
+
+    def _project_mu_periodic(self, local, grad, options) -> fem.Function:
+        """The projection on the mixed space under its periodic constraint (the first
+        component, projected from zero, is discarded)."""
+        import dolfinx_mpc
+
+        p, m = ufl.TrialFunctions(self.W)
+        q, w = ufl.TestFunctions(self.W)
+        dx = self.dx
+        lhs = (p * q + m * w) * dx
+        rhs = (local * w + ufl.inner(grad, ufl.grad(w))) * dx
+        problem = dolfinx_mpc.LinearProblem(lhs, rhs, self.mpc, bcs=[], petsc_options=options)
+        solution = problem.solve()
+        problem.solver.destroy()
+        mu0 = fem.Function(self.mu_space)
+        mu0.x.array[:] = solution.x.array[self.mu_map]
         return mu0
 
     def owned_psi(self) -> np.ndarray:

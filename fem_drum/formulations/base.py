@@ -13,8 +13,9 @@ the step controller's increments, outputs — goes through :meth:`psi_of`; the s
 checkpoints and Newton's admissibility work on the unknown itself.  For ψ itself
 (``unknown = "psi"``) these maps are the identity and nothing is recomputed.
 
-The time scheme (:mod:`fem_drum.timestepping.schemes`) decides at which time level the
-flux is evaluated; the formulation decides what the flux and μ are.
+The time scheme (:mod:`fem_drum.timestepping.schemes`) decides how the time derivative
+is discretised (``scheme.rate``, in differences of the unknown) and at which time level
+the flux is evaluated; the formulation decides what the flux and μ are.
 """
 
 from __future__ import annotations
@@ -88,7 +89,8 @@ class Formulation:
         v, w = ufl.TestFunctions(disc.W)
         psi_flux, mu_flux = scheme.flux_state(psi, mu, psi_n, mu_n)
         M = self.physics.mobility(psi_flux)
-        terms = [(psi - psi_n) / dt * v, *self.flux_terms(M, mu_flux, psi, v)]
+        rate, _ = scheme.rate(psi, psi_n, dt)
+        terms = [rate * v, *self.flux_terms(M, mu_flux, psi, v)]
         F = reduce(operator.add, terms) * dx
         F += self.constitutive(psi, mu, w, x) * dx
         J = ufl.derivative(F, u, ufl.TrialFunction(disc.W))

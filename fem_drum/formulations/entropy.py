@@ -189,9 +189,12 @@ class EntropyFormulation(Formulation):
         w_flux, mu_flux = scheme.flux_state(w, mu, w_n, mu_n)
         flux = self.mobility(w_flux) * ufl.inner(ufl.grad(mu_flux), ufl.grad(v))
         rest = (flux + self.constitutive(w, mu, z, x)) * dx
-        F = tanh_difference(w, w_n) / dt * v * dx + rest
-        # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring)
-        J = ufl.derivative(rest, u, du) + sech2(w) * dw / dt * v * dx
+        rate, lead = scheme.rate(w, w_n, dt, difference=tanh_difference)
+        F = rate * v * dx + rest
+        # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring); the
+        # scheme's older differences do not depend on w
+        dtanh = sech2(w) * dw if isinstance(lead, float) and lead == 1.0 else lead * sech2(w) * dw
+        J = ufl.derivative(rest, u, du) + dtanh / dt * v * dx
         return MixedForms(
             residual=F,
             jacobian=J,

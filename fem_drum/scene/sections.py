@@ -258,6 +258,12 @@ class Time:
     ``accuracy`` names a preset of (adaptive, tol, rtol, dt_max) measured on the
     speed/accuracy frontier (docs/performance.md): ``"draft"``, ``"default"``,
     ``"reference"``; values given explicitly in the same section win.
+
+    ``scheme``: ``"backward_euler"`` (default), ``"theta"`` (fixed steps) or ``"bdf2"``
+    (variable-step BDF2, second order, L-stable, started by one backward Euler step of
+    ``dt``; adaptive with its own error estimate and a PI controller, the same ``tol``
+    and ``rtol`` — :mod:`fem_drum.timestepping.controller`).  The presets were measured
+    for backward Euler and are refused with ``"bdf2"``.
     """
 
     dt: float = 0.01
@@ -288,7 +294,7 @@ class Time:
             positive("time.dt_max", self.dt_max)
             if self.dt_max < self.dt:
                 fail("time.dt_max", self.dt_max, f"must be at least dt = {self.dt}")
-        choice("time.scheme", self.scheme, ("backward_euler", "theta"))
+        choice("time.scheme", self.scheme, ("backward_euler", "theta", "bdf2"))
         finite("time.theta", self.theta)
         if not 0.5 <= self.theta <= 1:
             fail("time.theta", self.theta, "must lie in [0.5, 1]")
@@ -296,7 +302,15 @@ class Time:
             fail(
                 "time.adaptive",
                 self.adaptive,
-                'the error control is for "backward_euler"; the θ-method takes fixed steps',
+                'the error control is for "backward_euler" and "bdf2"; the θ-method takes '
+                "fixed steps",
+            )
+        if self.scheme == "bdf2" and self.accuracy is not None:
+            fail(
+                "time.accuracy",
+                self.accuracy,
+                'the presets are measured for scheme = "backward_euler" (docs/performance.md); '
+                'with "bdf2" give time.tol and time.rtol',
             )
 
 

@@ -25,6 +25,7 @@ import time as _time
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
@@ -96,6 +97,7 @@ class Simulation:
         self.psi_n = fem.Function(disc.psi_space, name=f"{form.unknown}_n")
         self.mu_n = fem.Function(disc.mu_space, name="mu_n")
         self.dt = fem.Constant(self.mesh, float(scene.time.dt))
+        self.scheme.bind(disc.psi_space, self.mesh)  # a scheme with history: its slots
         self.forms = self.formulation.forms(disc, self.psi_n, self.mu_n, self.dt, self.scheme)
         self._F = fem.form(self.forms.residual)
         self._J = fem.form(self.forms.jacobian)
@@ -128,6 +130,8 @@ class Simulation:
             self._mass_fix = (fem.form(mass), fem.form(slope))
         self.last_mass_shift = 0.0  # the last constant shift of the unknown (diagnostics)
         self.energy_rises = 0  # accepted steps that raised F (formulations without the law)
+        self.scheme_energy_rises = 0  # accepted steps of a scheme without the law that did
+        self._mass_solver = None  # (M, KSP) for the initial rate of order-2 schemes
         self.controller = StepController(
             ControllerSettings.from_time(scene.time), global_max=self._global_max
         )
@@ -199,9 +203,63 @@ class Simulation:
         # ψₙ is the interpolant itself (also on slaves of the periodic constraint)
         self.psi_n.x.array[:] = psi0.x.array
         self.mu_n.x.array[:] = self.u.x.array[disc.mu_map]
-        self.controller.last_increment = None
         self._psi_before = None  # owned ψ values before the last accepted step
+        self._start_history()
         self.records = [self._record(0.0, 0, 0, 0.0)]
+
+    def _start_history(self) -> None:
+        """Start the scheme and the step controller afresh from the current state (the
+        scheme's one-step start; for a second-order scheme the controller is given ψ′
+        now, :meth:`rate`, which estimates the start steps)."""
+        self.scheme.reset()
+        self._psi_before = None
+        rate = self.rate() if self.controller.settings.order == 2 else None
+        self.controller.start(rate)
+
+    def rate(self) -> np.ndarray:
+        """ψ′ of the current state at its owned ψ degrees of freedom: the mass-matrix
+        solve of minus the conservation rows of the residual without its time term
+        (ψₙ = ψ, the scheme at its start), with the periodic constraint where there is
+        one.  It needs the μ that belongs to ψ — the consistent μ₀ at the start."""
+        from petsc4py import PETSc
+
+        disc = self.disc
+        self._sync_previous()
+        self.scheme.reset()
+        asm = self.solver.assembler
+        if self._mass_solver is None:
+            p, m = ufl.TrialFunctions(disc.W)
+            q, z = ufl.TestFunctions(disc.W)
+            mass = fem.form((p * q + m * z) * disc.dx)
+            if disc.mpc is not None:
+                import dolfinx_mpc
+
+                A = dolfinx_mpc.assemble_matrix(mass, disc.mpc, bcs=[])
+            else:
+                from dolfinx.fem import petsc as fpetsc
+
+                A = fpetsc.assemble_matrix(mass)
+                A.assemble()
+            ksp = PETSc.KSP().create(self.comm)
+            ksp.setOperators(A)
+            ksp.setType("preonly")
+            ksp.getPC().setType("lu")
+            ksp.getPC().setFactorSolverType("mumps" if self.comm.size > 1 else "petsc")
+            self._mass_solver = (A, ksp)
+        A, ksp = self._mass_solver
+        rows = asm.residual().copy()
+        rows.getArray()[disc.mu_owned] = 0.0  # the μ rows: ψ′ only
+        sol = rows.duplicate()
+        ksp.solve(rows, sol)
+        out = fem.Function(disc.W)
+        n = sol.getLocalSize()
+        out.x.array[:n] = -sol.getArray(readonly=True)
+        out.x.scatter_forward()
+        if disc.mpc is not None:
+            disc.mpc.backsubstitution(out)
+        for vec in (rows, sol):
+            vec.destroy()
+        return out.x.array[disc.psi_owned].copy()
 
     def _sync_previous(self):
         """ψₙ, μₙ ← the current state."""
@@ -255,6 +313,7 @@ class Simulation:
         saved = self.u.x.array.copy()
         self._saved = saved
         self.dt.value = dt
+        self.scheme.prepare(dt)
         mass_before = self._global(self._mass_fix[0])[0] if self._mass_fix else 0.0
         result = self.solver.solve()
         if not result.converged and self.solver.reuse_jacobian:
@@ -270,6 +329,7 @@ class Simulation:
             return False, result.iterations, result.reason
         if self._mass_fix:
             self._restore_mass(mass_before)
+        self.scheme.accepted(self.psi_n.x.array, dt)  # ψₙ's slot still holds tₙ
         self._sync_previous()
         self.t += dt
         return True, result.iterations, result.reason
@@ -306,8 +366,23 @@ class Simulation:
                 self.formulation.name,
             )
 
+    def _scheme_energy_rose(self, rise: float, step: float) -> None:
+        """A scheme without a discrete energy law (BDF2) let F rise: within its time
+        error (the error control, where on, judges the step), so the step stands."""
+        self.scheme_energy_rises += 1
+        if self.scheme_energy_rises == 1:
+            log.info(
+                "t = %.6g: the free energy rose by %.2g in a step of %.3g; %s has no "
+                "discrete energy law, the step stands (reported once)",
+                self.t,
+                rise,
+                step,
+                self.scheme.name,
+            )
+
     def _undo(self, previous_t: float):
         """Return to the state before the last accepted try_step."""
+        self.scheme.undo()
         self.u.x.array[:] = self._saved
         self._sync_previous()
         self.t = previous_t
@@ -328,26 +403,33 @@ class Simulation:
             start = _time.perf_counter()
             previous = self._owned_psi()
             while True:
+                # the energy law as a guard where the scheme has one (BDF2: only its
+                # backward Euler start), asked before the step moves the scheme on
+                scheme_law = self.scheme.energy_law
                 ok, its, reason = self.try_step(step)
-                if ok:  # the energy law as a guard: F may not rise beyond the solver's noise
+                error_ratio = None
+                if ok:  # F may not rise beyond the solver's noise
                     energy = self.energy()
                     rise = energy - self.records[-1].energy
                     if rise > self.energy_slack():
-                        if self.formulation.energy_law:
+                        if not self.formulation.energy_law:
+                            self._energy_rose(rise, step)
+                        elif scheme_law:
                             self._undo(previous_t=self.t - step)
                             ok, reason = False, f"free energy rose by {rise:.2g}"
                         else:
-                            self._energy_rose(rise, step)
+                            self._scheme_energy_rose(rise, step)
                 if ok and ctl.adaptive:
                     ratio = ctl.error_ratio(self._increment(previous), step)
                     if ctl.reject(ratio, step):
                         self._undo(previous_t=self.t - step)
                         ok, reason = False, f"local error {ctl.last_err:.2g} above tolerance"
+                        error_ratio = ratio
                 if ok:
                     break
                 log.debug("t = %.6g: step %.3g rejected (%s)", self.t, step, reason)
                 rejected += 1
-                retry = ctl.retry(step)
+                retry = ctl.retry(step, error_ratio)
                 if retry is None:
                     raise StepFailure(
                         f"time step rejected at t = {self.t:.6g}: {reason} "
@@ -397,6 +479,7 @@ class Simulation:
         step, change = dt0, np.inf
         for _ in range(max_steps):
             before = self._owned_psi()
+            self.scheme.reset()  # backward Euler steps, whatever the scheme
             ok, its, reason = self.try_step(step)
             if not ok:
                 step *= 0.25
@@ -407,6 +490,8 @@ class Simulation:
             change = np.max(np.abs(self._increment(before)), initial=0.0)
             change = self.comm.allreduce(float(change), op=MPI.MAX)
             if change < tol:
+                if self.scheme.history:  # what follows starts from this state
+                    self._start_history()
                 return change
             step = min(step * growth, dt_max)
         raise StepFailure(f"no steady state within {max_steps} steps (last change {change:.3g})")
@@ -414,19 +499,40 @@ class Simulation:
     # ------------------------------------------------------------ checkpoints
     def checkpoint_state(self) -> dict:
         """Everything besides the fields that the future of the run depends on: t, the
-        step controller's state (:meth:`StepController.state`) and the step count."""
-        return {"t": self.t, **self.controller.state(), "steps": len(self.records) - 1}
+        step controller's state (:meth:`StepController.state`), the scheme's
+        (:meth:`BDF2.state <fem_drum.timestepping.schemes.BDF2.state>`, schemes with
+        history only) and the step count."""
+        return {
+            "t": self.t,
+            **self.controller.state(),
+            **self.scheme.state(),
+            "steps": len(self.records) - 1,
+        }
 
     def checkpoint_fields(self) -> list[fem.Function]:
         """The unknown (ψ, or w), μ and ψ one accepted step ago (ψ itself before the
         first step), named ``psi`` (or ``w``), ``mu``, ``psi_prev`` as
-        :meth:`checkpoint_spaces` reads them back."""
-        return [self.unknown, self.mu, self.previous_psi()]
+        :meth:`checkpoint_spaces` reads them back; for a scheme with history (BDF2)
+        also the unknown at tₙ₋₁ (``psi_nm1`` or ``w_nm1``) and the step controller's
+        older increment of ψ or initial rate (``psi_older``, zero where it has none)."""
+        fields = [self.unknown, self.mu, self.previous_psi()]
+        if self.scheme.history:
+            older = fem.Function(self.disc.psi_space, name="psi_older")
+            values = self.controller.older_values()
+            if values is not None:
+                older.x.array[self.disc.psi_owned_V] = values
+                older.x.scatter_forward()
+            fields += [self.scheme.history_field(self.formulation.unknown), older]
+        return fields
 
     def checkpoint_spaces(self) -> dict[str, fem.FunctionSpace]:
         """The space each checkpointed field is read into, by name."""
         V = self.disc.psi_space
-        return {self.formulation.unknown: V, "mu": self.disc.mu_space, "psi_prev": V}
+        spaces = {self.formulation.unknown: V, "mu": self.disc.mu_space, "psi_prev": V}
+        if self.scheme.history:
+            spaces[f"{self.formulation.unknown}_nm1"] = V
+            spaces["psi_older"] = V
+        return spaces
 
     def previous_psi(self) -> fem.Function:
         """ψ one accepted step ago (ψ itself before the first step): the very values
@@ -450,7 +556,12 @@ class Simulation:
         if state.get("last_step"):
             self._psi_before = fields["psi_prev"].x.array[self.disc.psi_owned_V].copy()
             increment = self._increment(self._psi_before)
-        self.controller.restore(state, increment)
+        older = None
+        if self.scheme.history:
+            self.scheme.restore(state, fields[f"{self.formulation.unknown}_nm1"])
+            if state.get("older_step") is not None:
+                older = fields["psi_older"].x.array[self.disc.psi_owned_V].copy()
+        self.controller.restore(state, increment, older)
         self.records = [self._record(0.0, 0, 0, 0.0)]
 
     # ---------------------------------------------------------------- results
@@ -478,3 +589,7 @@ class Simulation:
 
     def close(self):
         self.solver.destroy()
+        if self._mass_solver is not None:
+            for obj in self._mass_solver:
+                obj.destroy()
+            self._mass_solver = None
