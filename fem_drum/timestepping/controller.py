@@ -149,7 +149,7 @@ class StepController:
             h = min(h, OMEGA_MAX * self.last_increment[1])
         remaining = self._target - t
         step = min(h, remaining)
-        if self.settings.order == 2 and h < remaining < 2 * h:
+        if self.settings.order == 2 and h * (1 + 1e-6) < remaining < 2 * h:
             step = 0.5 * remaining  # two equal steps rather than one and a sliver
         if remaining - step < 1e-6 * step:
             step = remaining
