@@ -1,7 +1,8 @@
 """Checkpoints (adios4dolfinx): the state a run continues from, on any number of ranks.
 
 A checkpoint folder holds the mesh and the fields the simulation names in
-``checkpoint_fields()`` (ψ, μ and ψ one step ago: ``psi``, ``mu``, ``psi_prev``), both
+``checkpoint_fields()`` (ψ, μ and ψ one step ago: ``psi``, ``mu``, ``psi_prev``; BDF2
+adds its history ``psi_nm1`` or ``w_nm1`` and the controller's ``psi_older``), both
 in the mesh's *input* order (the order in which the scene's mesh builder made the
 cells, independent of the partition), and ``state.json``: the simulation's
 ``checkpoint_state()`` (t, the step controller's state, the step count), the run's
@@ -275,12 +276,16 @@ def _check_state(state) -> str | None:
         ("dt_next", True, False),
         ("last_err", False, False),
         ("last_step", True, True),
+        ("dt_prev", True, True),  # BDF2's Δtₙ₋₁
+        ("older_step", False, True),  # BDF2's older increment's step (0: the initial rate)
     ):
         error = number(key, positive, optional)
         if error:
             return error
     if state["t"] < 0:
         return f"records t = {state['t']!r} (must be >= 0)"
+    if (state.get("older_step") or 0) < 0:
+        return f"records older_step = {state['older_step']!r} (must be >= 0)"
     for key in ("steps", "ranks"):
         v = state.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "ranks" else 0):

@@ -8,7 +8,9 @@ on, written or solved for — never what defines it:
 - ``time.dt``, ``dt_min``, ``dt_max``, ``adaptive``, ``tol``, ``rtol``, ``accuracy``:
   the step sizes of the remaining steps.  Backward Euler is a one-step method: the next
   step needs ψ, μ (and for the error estimate the last increment), all in the
-  checkpoint, whatever sizes the earlier steps had;
+  checkpoint, whatever sizes the earlier steps had.  BDF2 needs ψₙ₋₁ and Δtₙ₋₁ too, and
+  its estimate one more increment (or the initial rate): the checkpoint holds them,
+  and a larger new ``dt`` is reached by at most doubling per step (ω < 1 + √2);
 - ``output.*``: output times, which fields and tables, checkpoint intervals, folder;
 - ``solver.*``: Newton's and PETSc's settings and tolerances — they decide how
   accurately each step is solved, not which problem is.
