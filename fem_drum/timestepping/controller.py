@@ -220,8 +220,13 @@ class StepController:
         self.last_increment = (increment, step)
         h = self._h
         if self.adaptive and s.order == 2:
+            ratio = self.last_ratio
             grown = max(s.dt_min, min(step * self._pi_factor(newton_its, rejected), self._cap))
-            h = max(grown, h) if clipped and not rejected else grown
+            if clipped and not rejected:  # keep the proposal only as far as this error allows
+                allowed = step * SAFETY * ratio ** (-1.0 / 3.0) if ratio > 0 else np.inf
+                h = max(grown, min(h, allowed))
+            else:
+                h = grown
         elif self.adaptive:
             ratio = self.last_ratio
             factor = (

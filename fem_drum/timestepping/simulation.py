@@ -7,9 +7,18 @@ spaces, periodic constraint), a :mod:`formulation <fem_drum.formulations>`, a
 :class:`~fem_drum.timestepping.controller.StepController` and the
 :class:`~fem_drum.solver.NewtonSolver` — and runs it.  A step whose Newton iteration
 fails, whose free energy rises beyond the solver's noise or (adaptive) whose error is
-too large is rejected — the state is restored — and retried with half the step, down
-to the scene's ``dt_min``; below that the run stops with an error that names the time
-and the last failure, keeping everything recorded so far.
+too large is rejected — the state is restored — and retried with half the step (BDF2
+after a too large error: 0.9 r^(−1/3) of it), down to the scene's ``dt_min``; below
+that the run stops with an error that names the time and the last failure, keeping
+everything recorded so far.  The energy guard applies where both the formulation and
+the scheme have a discrete energy law: backward Euler (and BDF2's backward Euler start
+step) with the ψ forms.  BDF2 has none — a rise of F within its time error is no
+evidence of a bad step — so there a rise is counted (``scheme_energy_rises``) and
+reported once, and the step stands; its error estimate judges it, where adaptive.
+
+A scheme with history (BDF2) keeps the unknown at tₙ₋₁ and Δtₙ₋₁; a rejected or undone
+step takes that back too, :meth:`Simulation.relax` steps with backward Euler and
+starts the scheme afresh from the steady state, and the checkpoint carries it.
 
 The first component of the state is the formulation's unknown (ψ, or w = artanh ψ for
 the entropy form): the state, ψₙ's slot and the checkpoints hold it; everything that
@@ -224,7 +233,8 @@ class Simulation:
         from petsc4py import PETSc
 
         disc = self.disc
-        self._sync_previous()
+        kept = self.psi_n.x.array.copy()  # ψₙ's slot as it was (at t = 0: the interpolant)
+        self._sync_previous()  # the time term vanishes: ψₙ = ψ, backward Euler's form
         self.scheme.reset()
         asm = self.solver.assembler
         if self._mass_solver is None:
@@ -259,6 +269,7 @@ class Simulation:
             disc.mpc.backsubstitution(out)
         for vec in (rows, sol):
             vec.destroy()
+        self.psi_n.x.array[:] = kept
         return out.x.array[disc.psi_owned].copy()
 
     def _sync_previous(self):
