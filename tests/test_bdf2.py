@@ -49,10 +49,10 @@ def final_profile(scene, comm, t_end=1.0):
 @pytest.mark.parametrize("formulation", ["artanh", "entropy"])
 def test_fixed_step_order_is_two(comm, formulation):
     """Fixed steps Δt = 0.1 … 0.0125 to t = 1: each halving divides the error by ≥ 2^1.9
-    (the reference, Δt = 0.1/128, is (1/16)² = 1/256 as wrong as the finest run: it
-    moves the observed order by < 0.01).  The entropy form (w = artanh ψ, the
+    (the reference, Δt = 0.1/64, is (1/8)² = 1/64 as wrong as the finest run: it
+    moves the observed order by < 0.03).  The entropy form (w = artanh ψ, the
     difference tanh w − tanh wₙ) converges alike."""
-    ref, _ = final_profile(scene_1d(formulation, dt=0.1 / 128), comm)
+    ref, _ = final_profile(scene_1d(formulation, dt=0.1 / 64), comm)
     errors = []
     for k in range(4):
         psi, history = final_profile(scene_1d(formulation, dt=0.1 / 2**k), comm)
@@ -88,7 +88,8 @@ def test_adaptive_run_meets_its_tolerance(comm):
     and it falls with tol as local-error control of an order-2 method predicts, as
     tol^(2/3) (Δt ∝ tol^(1/3), N ∝ tol^(−1/3)): the observed exponent lies within ±0.2
     of 2/3.  Backward Euler at the same tolerance is further off."""
-    ref, _ = final_profile(scene_1d(dt=1e-4), comm)
+    # the reference's error, ≈ 2.4e-4 (1e-3/0.1)² = 2.4e-8, is 1.5 % of the smallest
+    ref, _ = final_profile(scene_1d(dt=1e-3), comm)
     tols = [1e-5, 1e-6, 1e-7]
     errors = []
     for tol in tols:
@@ -101,9 +102,9 @@ def test_adaptive_run_meets_its_tolerance(comm):
     exponents = np.log10(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(np.abs(exponents - 2 / 3) <= 0.2), (errors, exponents)
     psi_be, _ = final_profile(
-        scene_1d(dt=1e-4, adaptive=True, tol=1e-6, rtol=0.0, scheme="backward_euler"), comm
+        scene_1d(dt=1e-4, adaptive=True, tol=1e-5, rtol=0.0, scheme="backward_euler"), comm
     )
-    assert np.max(np.abs(psi_be - ref)) > errors[1]
+    assert np.max(np.abs(psi_be - ref)) > errors[0]
 
 
 def test_controller_estimates_the_local_error_of_bdf2():

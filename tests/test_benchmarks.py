@@ -40,3 +40,30 @@ def test_work_precision_tiny(tmp_path):
     assert all(0 < float(r["error"]) < 0.1 for r in rows)
     table = (out / "work_precision.md").read_text()
     assert "FD / FEM" in table
+
+
+def test_frontier_tiny(tmp_path):
+    """The time-scheme frontier (issue 16) on a tiny size: every scheme and mode has
+    rows, the errors are errors (0 < e < 0.1), the table states the acceptance line."""
+    out = tmp_path / "frontier"
+    subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "benchmarks" / "frontier.py"),
+            "--tiny",
+            "--repeat",
+            "1",
+            "--out",
+            str(out),
+        ],
+        check=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    with open(out / "frontier.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    kinds = {(r["scheme"], r["mode"]) for r in rows}
+    assert kinds == {(s, m) for s in ("backward_euler", "bdf2") for m in ("fixed", "adaptive")}
+    assert all(0 < float(r["max_error"]) < 0.1 for r in rows)
+    assert "at max error <=" in (out / "frontier.md").read_text()
