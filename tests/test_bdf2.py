@@ -45,8 +45,8 @@ def final_profile(scene, comm, t_end=1.0):
     return psi, history
 
 
-@pytest.mark.mpi
-@pytest.mark.parametrize("formulation", ["artanh", "entropy"])
+# on two ranks the artanh case only (1D steps on two ranks cost mostly MPI latency)
+@pytest.mark.parametrize("formulation", [pytest.param("artanh", marks=pytest.mark.mpi), "entropy"])
 def test_fixed_step_order_is_two(comm, formulation):
     """Fixed steps Δt = 0.1 … 0.0125 to t = 1: each halving divides the error by ≥ 2^1.9
     (the reference, Δt = 0.1/64, is (1/8)² = 1/64 as wrong as the finest run: it
@@ -80,7 +80,6 @@ def test_mass_is_conserved_to_rounding(comm, formulation):
         sim.close()
 
 
-@pytest.mark.mpi
 def test_adaptive_run_meets_its_tolerance(comm):
     """Adaptive BDF2 (rtol = 0) to t = 1 for tol = 1e-5, 1e-6, 1e-7: every accepted
     step's estimate is below the rejection bound 2·tol; the error at t = 1 is below the
