@@ -96,6 +96,24 @@ class Formulation:
             residual=F, jacobian=J, energy=self.energy(psi, x, dx), mass=psi * dx, dx=dx
         )
 
+    def semi_discrete_forms(self, disc, udot, shift) -> tuple[ufl.Form, ufl.Form]:
+        """(F, J) of the semi-discrete DAE F(t, U, U̇) = 0 for an external integrator
+        (PETSc TS, :mod:`fem_drum.timestepping.petsc_ts`): the conservation rows
+        ∫ ψ̇ v + the flux terms at the current state, the constitutive rows algebraic
+        (no U̇); ``udot`` a function on ``disc.W`` holding U̇, ``shift`` a constant σ,
+        J = σ ∂F/∂U̇ + ∂F/∂U (PETSc's IJacobian).  The same :meth:`flux_terms` and
+        :meth:`constitutive` as :meth:`forms`."""
+        u, dx, x = disc.u, disc.dx, disc.x
+        psi, mu = ufl.split(u)
+        psi_dot, _ = ufl.split(udot)
+        v, w = ufl.TestFunctions(disc.W)
+        M = self.physics.mobility(psi)
+        terms = [psi_dot * v, *self.flux_terms(M, mu, psi, v)]
+        F = reduce(operator.add, terms) * dx + self.constitutive(psi, mu, w, x) * dx
+        du = ufl.TrialFunction(disc.W)
+        J = ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
+        return F, J
+
     def energy(self, psi, x, dx) -> ufl.Form:
         """The free energy F[ψ] = ∫ f(ψ) + ½|∇ψ|² (the model's Lyapunov functional)."""
         return (self.physics.potential(psi, x) + 0.5 * ufl.inner(ufl.grad(psi), ufl.grad(psi))) * dx

@@ -200,6 +200,18 @@ class EntropyFormulation(Formulation):
             dx=dx,
         )
 
+    def semi_discrete_forms(self, disc, udot, shift):
+        """The DAE in w: ψ̇ = sech² w ẇ in the conservation rows (see the base class);
+        the same flux and constitutive terms as :meth:`forms`, at the current state."""
+        u, dx, x = disc.u, disc.dx, disc.x
+        w, mu = ufl.split(u)
+        w_dot, _ = ufl.split(udot)
+        v, z = ufl.TestFunctions(disc.W)
+        flux = self.mobility(w) * ufl.inner(ufl.grad(mu), ufl.grad(v))
+        F = (sech2(w) * w_dot * v + flux + self.constitutive(w, mu, z, x)) * dx
+        du = ufl.TrialFunction(disc.W)
+        return F, ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
+
     def mass_correction_forms(self, disc):
         """∫ tanh w and ∫ sech² w: w ← w + (Mₙ − M)/∫ sech² w after a converged step."""
         w, _ = ufl.split(disc.u)

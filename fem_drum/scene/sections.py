@@ -288,7 +288,14 @@ class Time:
             positive("time.dt_max", self.dt_max)
             if self.dt_max < self.dt:
                 fail("time.dt_max", self.dt_max, f"must be at least dt = {self.dt}")
-        choice("time.scheme", self.scheme, ("backward_euler", "theta"))
+        choice("time.scheme", self.scheme, ("backward_euler", "theta", "petsc"))
+        if self.scheme == "petsc" and self.accuracy is not None:
+            fail(
+                "time.accuracy",
+                self.accuracy,
+                'the presets are measured for "backward_euler"; with scheme = "petsc" '
+                "set time.tol (PETSc TS's absolute tolerance on ψ) instead",
+            )
         finite("time.theta", self.theta)
         if not 0.5 <= self.theta <= 1:
             fail("time.theta", self.theta, "must lie in [0.5, 1]")

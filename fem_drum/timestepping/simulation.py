@@ -478,3 +478,12 @@ class Simulation:
 
     def close(self):
         self.solver.destroy()
+
+    def __new__(cls, *args, **kwargs):
+        """``time.scheme = "petsc"`` makes a :class:`~fem_drum.timestepping.petsc_ts.TSSimulation`."""
+        scene = args[0] if args else kwargs.get("scene")
+        if cls is Simulation and getattr(scene.time, "scheme", None) == "petsc":
+            from fem_drum.timestepping.petsc_ts import TSSimulation
+
+            cls = TSSimulation
+        return super().__new__(cls)
