@@ -145,6 +145,7 @@ class TSSimulation(Simulation):
         self.X = self.u.x.petsc_vec.duplicate()
         self.u.x.petsc_vec.copy(self.X)
         self.ts = self._make_ts(ts_options, ksp_options)
+        self.domain_errors = 0  # IFunction calls at states outside (−1, 1)
         self._h = float(scene.time.dt)  # the TS's proposal for the next Δt (unclipped)
         self.ts_type = self.ts.getType()
         self.adapt_type = self._adapt_type()
@@ -268,6 +269,7 @@ class TSSimulation(Simulation):
     def _ifunction(self, ts, t, X, Xdot, F):
         self._load(X, Xdot)
         if not self._admissible():
+            self.domain_errors += 1
             self._lib.SNESSetFunctionDomainError(ctypes.c_void_p(ts.getSNES().handle))
             F.set(np.nan)
             return

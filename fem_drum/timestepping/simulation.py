@@ -480,7 +480,8 @@ class Simulation:
         self.solver.destroy()
 
     def __new__(cls, *args, **kwargs):
-        """``time.scheme = "petsc"`` makes a :class:`~fem_drum.timestepping.petsc_ts.TSSimulation`."""
+        """With ``time.scheme = "petsc"``: a
+        :class:`~fem_drum.timestepping.petsc_ts.TSSimulation`."""
         scene = args[0] if args else kwargs.get("scene")
         if cls is Simulation and getattr(scene.time, "scheme", None) == "petsc":
             from fem_drum.timestepping.petsc_ts import TSSimulation
