@@ -193,18 +193,21 @@ class TSSimulation(Simulation):
             self._atol, self._rtol = self._tolerances(float(time.tol))
             ts.setTolerances(rtol=self._rtol, atol=self._atol)
             snes = ts.getSNES()
+            solver = self.scene.solver  # Newton's tolerances (PETSc's stol is relative)
+            snes.setTolerances(atol=solver.atol, stol=solver.stol, max_it=solver.max_it)
             snes.setKSP(create_ksp(comm, self._asm.A, ksp_options))
             ts.setFromOptions()
             ts.setSolution(self.X)
             ts.setUp()
+            # read before the temporary entries go: PETSc forgets a deleted key's use
+            unused = [k for k in ts_options if not _SOLVE_TIME.fullmatch(k)]
+            unused = comm.bcast([k for k in unused if not _used(PREFIX + k)], root=0)
         except PETSc.Error as exc:
             raise PetscOptionError(_refusal(exc, ts_options, "setting up PETSc TS")) from None
         finally:
             for key in temporary:
                 if opts.hasName(key):
                     opts.delValue(key)
-        unused = [k for k in ts_options if not _SOLVE_TIME.fullmatch(k) and not _used(PREFIX + k)]
-        unused = comm.bcast(unused, root=0)
         if unused:
             keys = ", ".join(f"scene.solver.petsc.{k}" for k in unused)
             raise PetscOptionError(
