@@ -258,6 +258,12 @@ class Time:
     ``accuracy`` names a preset of (adaptive, tol, rtol, dt_max) measured on the
     speed/accuracy frontier (docs/performance.md): ``"draft"``, ``"default"``,
     ``"reference"``; values given explicitly in the same section win.
+
+    ``scheme = "petsc"`` hands the semi-discrete system to PETSc TS
+    (:mod:`fem_drum.timestepping.petsc_ts`): ``tol`` is TS's absolute tolerance on ψ
+    (μ excluded), ``adaptive`` chooses ``ts_adapt_type`` basic or none, ``dt`` is the
+    first (or fixed) step, ``dt_min``/``dt_max`` its limits; ``rtol`` and ``theta`` are
+    not used and ``accuracy`` is refused.
     """
 
     dt: float = 0.01
