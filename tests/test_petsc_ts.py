@@ -18,7 +18,7 @@ from petsc4py import PETSc
 from fem_drum.runfolder.checkpoint import CheckpointError
 from fem_drum.scene import Domain, Initial, Model, Scene, SceneError, Solver, Time
 from fem_drum.solver.linear import PetscOptionError
-from fem_drum.timestepping import Simulation
+from fem_drum.timestepping import Simulation, StepFailure
 from fem_drum.timestepping.petsc_ts import TSSimulation
 
 REPO = Path(__file__).resolve().parents[1]
@@ -198,6 +198,36 @@ def test_states_outside_the_bounds_are_a_domain_error(options):
     lo, hi = sim.psi_range()
     assert sim.domain_errors > 0 and sum(r.rejected for r in sim.records) > 0
     assert -1 < lo and hi < 1 and hi > 0.98
+    sim.close()
+
+
+def test_a_failed_step_stops_at_the_last_good_state(options):
+    """One SNES iteration per solve: a step of Δt = 1 from ψ₀ = 0 at a = 0.1 fails
+    until TS has cut Δt below time.dt_min = 0.01 (measured: to 1.5e-5): StepFailure
+    naming PETSc TS and dt_min; state and t those before the step."""
+    strong = Scene(
+        domain=Domain(R=R, h=0.1),
+        model=Model(a=0.1, b=0.9),
+        initial=Initial(amplitude=0.0),
+        time=Time(scheme="petsc", dt=1.0, dt_min=0.01, t_end=5.0),
+        solver=Solver(max_it=1),
+    )
+    sim = Simulation(strong, MPI.COMM_SELF)
+    with pytest.raises(StepFailure, match=r"PETSc TS \(bdf\) failed at t = 0:.*time.dt_min"):
+        sim.advance(5.0)
+    assert sim.t == 0.0 and len(sim.records) == 1
+    assert np.all(sim.profile()[1] == 0.0)
+    sim.close()
+
+
+def test_relax_then_advance(options):
+    """relax() (backward Euler's Newton) leaves a state TS continues from: at a steady
+    state TS steps change nothing beyond the tolerance."""
+    sim = radial(MPI.COMM_SELF, scheme="petsc", adaptive=True, tol=1e-6, dt=0.1)
+    sim.relax(tol=1e-12)
+    steady = sim.profile()[1]
+    sim.advance(sim.t + 10.0)
+    assert np.max(np.abs(sim.profile()[1] - steady)) < 1e-6
     sim.close()
 
 

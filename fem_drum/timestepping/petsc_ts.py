@@ -144,6 +144,8 @@ class TSSimulation(Simulation):
         self._check_bounds = comm.allreduce(self._bounded.size, op=MPI.SUM) > 0
         self.X = self.u.x.petsc_vec.duplicate()
         self.u.x.petsc_vec.copy(self.X)
+        self._X_saved = self.X.duplicate()  # the state before a step, for a failure
+        self._dt = float(scene.time.dt)
         self.ts = self._make_ts(ts_options, ksp_options)
         self.domain_errors = 0  # IFunction calls at states outside (−1, 1)
         self._h = float(scene.time.dt)  # the TS's proposal for the next Δt (unclipped)
@@ -305,25 +307,39 @@ class TSSimulation(Simulation):
             start = _time.perf_counter()
             ts.setTimeStep(step)
             t0 = self.t
+            self.X.copy(self._X_saved)
             ts.step()
-            if ts.getConvergedReason() < 0:
-                self._load(self.X)  # TS keeps the last accepted state in X
+            t1 = ts.getTime()
+            # TS shrinks Δt after a failed solve without regard to its step limits
+            dt_min = self.scene.time.dt_min
+            too_small = t1 - t0 < dt_min * (1 - 1e-12) and step >= dt_min
+            if ts.getConvergedReason() < 0 or too_small:
+                self._X_saved.copy(self.X)  # back to the last accepted state
+                self.ts.setTime(t0)
+                self.ts.restartStep()
+                self._load(self.X)
                 self._sync_previous()
+                if too_small:
+                    why = f"its step {t1 - t0:.3g} fell below time.dt_min = {dt_min:.3g}"
+                else:
+                    why = (
+                        f"{_ts_reason(ts.getConvergedReason())} (SNES: "
+                        f"{_snes_reason(ts.getSNES().getConvergedReason())}) with dt = "
+                        f"{ts.getTimeStep():.3g} (time.dt_min = {dt_min:.3g})"
+                    )
                 raise StepFailure(
-                    f"PETSc TS ({self.ts_type}) failed at t = {t0:.6g}: "
-                    f"{_ts_reason(ts.getConvergedReason())} (SNES: "
-                    f"{_snes_reason(ts.getSNES().getConvergedReason())}) with dt = "
-                    f"{ts.getTimeStep():.3g} (time.dt_min = {self.scene.time.dt_min:.3g}); "
+                    f"PETSc TS ({self.ts_type}) failed at t = {t0:.6g}: {why}; "
                     f"{len(self.records)} records kept; {self.closest_approach()}"
                 )
-            t1 = ts.getTime()
             if abs(t1 - t_target) <= eps:
                 t1 = float(t_target)
                 ts.setTime(t1)
             self._load(self.X)
             self._sync_previous()
             self.t = t1
-            proposal = ts.getTimeStep()
+            # fixed steps (adapt none) return to time.dt after a step shortened by a
+            # failed solve; PETSc's own choice would keep the shorter step for good
+            proposal = self._dt if self.adapt_type == "none" else ts.getTimeStep()
             self._h = max(proposal, self._h) if clipped else proposal
             its = ts.getSNESIterations() - its0
             rejected = ts.getStepRejections() - rej0
@@ -389,10 +405,20 @@ class TSSimulation(Simulation):
             self.ts.setTime(self.t)
             self.ts.restartStep()
 
+    def relax(self, *args, **kwargs):
+        """The steady state by growing backward Euler steps (the base class's), after
+        which TS continues from it with a fresh history."""
+        try:
+            return super().relax(*args, **kwargs)
+        finally:
+            self.u.x.petsc_vec.copy(self.X)
+            self.ts.setTime(self.t)
+            self.ts.restartStep()
+
     def close(self):
         self.ts.destroy()
         self._asm.destroy()
-        for vec in (self.X, self._atol, self._rtol):
+        for vec in (self.X, self._X_saved, self._atol, self._rtol):
             vec.destroy()
         super().close()
 
