@@ -105,6 +105,39 @@ def test_ts_agrees_with_the_reference_and_conserves_mass(options, reference, ts_
     assert errors[1e-6] < errors[1e-4] / 5, errors
 
 
+def test_entropy_form(options):
+    """The unknown w = artanh ψ: ψ̇ = sech² w ẇ in the DAE; ∫ tanh w restored after each
+    step (to 1e-12 relative); against backward Euler of the same form (Richardson,
+    Δt = 2e-3 and 1e-3) within steps·tol plus that reference's error (bounded by the
+    difference of the two BE runs)."""
+    model = Model(a=0.03, b=0.9, formulation="entropy")
+
+    def sim_of(**time):
+        scene = Scene(
+            domain=Domain(R=R, h=0.1),
+            model=model,
+            initial=Initial(function=smooth_initial),
+            time=Time(t_end=T, **time),
+        )
+        return Simulation(scene, MPI.COMM_SELF)
+
+    runs = []
+    for dt in (2e-3, 1e-3):
+        be = sim_of(dt=dt)
+        be.advance(T)
+        runs.append(be.profile()[1])
+        be.close()
+    ref, ref_err = 2 * runs[1] - runs[0], float(np.max(np.abs(runs[1] - runs[0])))
+    tol = 1e-5
+    sim = sim_of(scheme="petsc", adaptive=True, tol=tol, dt=0.01)
+    sim.advance(T)
+    m0 = sim.records[0].mass
+    assert max(abs(r.mass - m0) for r in sim.records) <= 1e-12 * abs(m0)
+    steps = len(sim.records) - 1
+    assert np.max(np.abs(sim.profile()[1] - ref)) <= steps * tol + ref_err
+    sim.close()
+
+
 def test_output_times_hit_exactly(options):
     sim = ts_run(options, "bdf", 1e-4, times=(0.1, 0.3, 1 / 3, T))
     ts = [r.t for r in sim.records]

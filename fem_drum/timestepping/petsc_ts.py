@@ -42,10 +42,11 @@ called after each step.  Checkpoints hold the state, t and the TS's next Δt; a 
 starts TS's history afresh (a multistep method such as BDF restarts at first order, so
 a restarted run is not bit-identical to an uninterrupted one); a checkpoint written by
 another TS type is refused.  :meth:`relax` (the steady state) uses fem-drum's
-backward Euler Newton, as for the other schemes.  Not applied to TS steps: the energy
-guard and the entropy form's mass correction (its ∫ tanh w is conserved only to the
-time error, being nonlinear in w; the ψ forms' ∫ψ is conserved to rounding: the
-conservation rows sum to ∫ψ̇, linear in U̇).
+backward Euler Newton, as for the other schemes.  Mass: the ψ forms' ∫ψ is conserved
+to rounding (the conservation rows sum to ∫ψ̇, linear in U̇, and every scheme's U̇ is a
+combination of states of equal mass); the entropy form's ∫ tanh w, nonlinear in w,
+changes by the time error in a TS step, and w is shifted back by a constant after each
+step (:meth:`TSSimulation._conserve`).  The energy guard is not applied to TS steps.
 """
 
 from __future__ import annotations
@@ -81,6 +82,8 @@ TS_DEFAULTS = {
     "ts_adapt_wnormtype": "infinity",
     "snes_type": "newtonls",
 }
+# most Newton shifts of w that restore ∫ tanh w after a TS step (entropy form)
+MASS_SHIFTS = 4
 # most rejections of one step before TS gives up (each at least halves Δt)
 MAX_REJECTIONS = 60
 _TS_KEY = re.compile(r"(ts|snes)_.*")
@@ -308,6 +311,7 @@ class TSSimulation(Simulation):
             ts.setTimeStep(step)
             t0 = self.t
             self.X.copy(self._X_saved)
+            mass_before = self._global(self._mass_fix[0])[0] if self._mass_fix else 0.0
             ts.step()
             t1 = ts.getTime()
             # TS shrinks Δt after a failed solve without regard to its step limits
@@ -335,6 +339,8 @@ class TSSimulation(Simulation):
                 t1 = float(t_target)
                 ts.setTime(t1)
             self._load(self.X)
+            if self._mass_fix:  # ∫ tanh w back to its value before the step
+                self._conserve(mass_before)
             self._sync_previous()
             self.t = t1
             # fixed steps (adapt none) return to time.dt after a step shortened by a
@@ -349,6 +355,17 @@ class TSSimulation(Simulation):
             if callback is not None:
                 callback(self, record)
         return self.records[-1]
+
+    def _conserve(self, target: float) -> None:
+        """Shift w by the constant that restores ∫ tanh w = target (entropy form): the
+        TS step changes it by its time error, not by Newton's tolerance as the
+        formulation's own steps do, so the one Newton step of
+        :meth:`Simulation._restore_mass` is repeated until the shift is at rounding."""
+        for _ in range(MASS_SHIFTS):
+            self._restore_mass(target)
+            if not abs(self.last_mass_shift) > 1e-15:
+                break
+        self.u.x.petsc_vec.copy(self.X)
 
     # --------------------------------------------------------- checkpoints
     def checkpoint_state(self) -> dict:
