@@ -2,13 +2,14 @@
 
 The 1D radial problem of issue 16 (R = 4, a = 0.03, b = 0.9, ψ₀ = 0) on one mesh (h),
 integrated to T by TS bdf / arkimex / theta with adaptive steps (``time.scheme =
-"petsc"``, ``time.tol`` = TS's absolute tolerance on ψ) and by fixed-step backward
-Euler for comparison.  The error is max|ψ(T) − ψ_ref(T)| over the nodes, ψ_ref the
-Richardson extrapolation 2ψ(Δt/2) − ψ(Δt) of two fine backward Euler runs on the same
-mesh: the time error only (the spatial error of h is common to all runs and not
-measured here); the reference's own error is estimated from a second extrapolation
-with twice the steps.  Wall time: the best of ``repeat`` advance() calls (set-up and
-form compilation excluded), one process.
+"petsc"``, ``time.tol`` = TS's absolute tolerance on ψ) and, for comparison, by
+backward Euler (fixed steps, and fem-drum's own error control with rtol = 0).  The
+error is max|ψ(T) − ψ_ref(T)| over the nodes, ψ_ref the Richardson extrapolation
+2ψ(Δt/2) − ψ(Δt) of two fine backward Euler runs on the same mesh: the time error only
+(the spatial error of h is common to all runs and not measured here); the reference's
+own error is estimated from a second extrapolation with twice the step.  Wall time:
+the best of ``repeat`` advance() calls (set-up and form compilation excluded), one
+process.
 
     scripts/fenicsx-env python3 benchmarks/frontier_ts.py [--h 0.1] [--T 10]
 
@@ -69,6 +70,7 @@ def frontier(
     tols=(1e-3, 1e-4, 1e-5, 1e-6),
     ts_types=("bdf", "arkimex", "theta"),
     be_dts=(0.1, 0.01, 0.0025, 0.001),
+    be_tols=(1e-4, 1e-5, 1e-6),
     ref_dt: float = 1e-3,
     repeat: int = 3,
 ) -> tuple[list[dict], float]:
@@ -80,6 +82,12 @@ def frontier(
         err = float(np.max(np.abs(psi - psi_ref)))
         rows.append(dict(method="BE fixed", setting=f"dt={dt:g}", steps=steps, rejected=rej,
                          wall=wall, error=err))  # fmt: skip
+    for tol in be_tols:
+        sc = scene(h, T, adaptive=True, tol=tol, rtol=0.0, dt=0.01)
+        psi, wall, steps, rej = _run(sc, T, repeat)
+        err = float(np.max(np.abs(psi - psi_ref)))
+        rows.append(dict(method="BE adaptive", setting=f"tol={tol:g}, rtol=0", steps=steps,
+                         rejected=rej, wall=wall, error=err))  # fmt: skip
     opts = PETSc.Options()
     for ts_type in ts_types:
         opts["fem_drum_ts_type"] = ts_type
