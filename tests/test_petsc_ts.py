@@ -311,6 +311,36 @@ def test_command_line_run(tmp_path):
         assert (out / name).exists()
 
 
+def test_command_line_restart(tmp_path):
+    """fem-drum run --restart continues a TS run from its checkpoint's state and t (the
+    time series goes on from there); another -fem_drum_ts_type is refused (exit 2)."""
+    scene = tmp_path / "s.toml"
+    text = (
+        "[domain]\nR = 4.0\nh = 0.5\n[model]\na = 0.03\nb = 0.9\n[initial]\nseed = 1\n"
+        '[time]\nscheme = "petsc"\nadaptive = true\ntol = 1e-4\ndt = 0.01\nt_end = {t}\n'
+    )
+    scene.write_text(text.format(t=0.5))
+    out = tmp_path / "out"
+    base = [sys.executable, "-m", "fem_drum", "run", str(scene)]
+    proc = subprocess.run([*base, "-o", str(out)], capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    scene.write_text(text.format(t=1.0))
+    again = [*base, "--restart", str(out), "--set", "time.t_end=1.0"]
+    proc = subprocess.run(
+        [*again, "-fem_drum_ts_type", "theta"], capture_output=True, text=True, cwd=REPO
+    )
+    assert proc.returncode == 2
+    assert "written with -fem_drum_ts_type bdf" in proc.stdout + proc.stderr
+    proc = subprocess.run(again, capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "restarting from" in proc.stdout + proc.stderr
+    after = (out / "timeseries.csv").read_text().splitlines()
+    assert after[: len(rows)] == rows and len(after) > len(rows)
+    times = [float(r.split(",")[0]) for r in after[1:]]
+    assert np.all(np.diff(times) > 0) and times[-1] == 1.0
+
+
 @pytest.mark.mpi
 def test_periodic_2d_agrees_with_serial(comm):
     """The dolfinx_mpc path: the same run on all ranks and on one rank."""
@@ -333,3 +363,29 @@ def test_periodic_2d_agrees_with_serial(comm):
     assert n_par == n_ser
     # the same steps on a different partition: LU on other orderings, to Newton's tolerance
     assert np.max(np.abs(psi_par - psi_ser)) < 1e-8
+
+
+def test_frontier_benchmark_tiny():
+    """benchmarks/frontier_ts.py on a tiny size: every row, TS errors within steps·tol
+    of its reference (plus the reference's own error estimate)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "frontier_ts", REPO / "benchmarks" / "frontier_ts.py"
+    )
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    tol = 1e-4
+    rows, ref_err = bench.frontier(
+        h=0.5, T=1.0, tols=(tol,), be_dts=(0.1,), be_tols=(1e-4,), ref_dt=0.01, repeat=1
+    )
+    assert [r["method"] for r in rows] == [
+        "BE fixed",
+        "BE adaptive",
+        "TS bdf",
+        "TS arkimex",
+        "TS theta",
+    ]
+    for r in rows[2:]:
+        assert 0 < r["error"] <= r["steps"] * tol + ref_err, r
+    assert bench.table(rows).count("\n") == len(rows) + 1
