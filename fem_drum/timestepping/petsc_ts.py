@@ -38,15 +38,16 @@ TS retries it with a smaller Δt (``ts_adapt_scale_solve_failed``).
 Steps: one ``TSStep`` at a time, clipped to land exactly on each requested time
 (:meth:`TSSimulation.advance`), so the run folder (fields at the output times, one time
 series row per step, mass, energy) works as for the other schemes; ``-ts_monitor`` is
-called after each step.  Checkpoints hold the state, t and the TS's next Δt; a restart
-starts TS's history afresh (a multistep method such as BDF restarts at first order, so
-a restarted run is not bit-identical to an uninterrupted one); a checkpoint written by
-another TS type is refused.  :meth:`relax` (the steady state) uses fem-drum's
-backward Euler Newton, as for the other schemes.  Mass: the ψ forms' ∫ψ is conserved
-to rounding (the conservation rows sum to ∫ψ̇, linear in U̇, and every scheme's U̇ is a
-combination of states of equal mass); the entropy form's ∫ tanh w, nonlinear in w,
-changes by the time error in a TS step, and w is shifted back by a constant after each
-step (:meth:`TSSimulation._conserve`).  The energy guard is not applied to TS steps.
+called after each step. Checkpoints hold the state, t and the TS's next Δt; TS's
+multistep history is not stored but started afresh on restart (``TSRestartStep``), so a
+restarted run agrees with an uninterrupted one within the error control, not bit for
+bit; a checkpoint written by another TS type is refused. :meth:`relax` (the steady
+state) uses fem-drum's backward Euler Newton, as for the other schemes. Mass: the ψ
+forms' ∫ψ is conserved to rounding (the conservation rows sum to ∫ψ̇, linear in U̇, and
+every scheme's U̇ is a combination of states of equal mass); the entropy form's ∫ tanh
+w, nonlinear in w, changes by the time error in a TS step, and w is shifted back by a
+constant after each step (:meth:`TSSimulation._conserve`). The energy guard is not
+applied to TS steps.
 """
 
 from __future__ import annotations
