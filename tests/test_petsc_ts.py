@@ -154,6 +154,15 @@ def test_defaults_and_command_line_type(options, caplog):
     assert (sim.ts_type, sim.adapt_type) == ("bdf", "basic")
     assert sim.ts.getSNES().getType() == "newtonls"
     assert sim.ts.getSNES().getKSP().getPC().getType() == "lu"
+    assert _lag_jacobian(sim) == sim.scene.solver.max_it + 1  # chord Newton by default
+    sim.close()
+    every = Scene(
+        domain=Domain(R=R, h=0.5),
+        time=Time(scheme="petsc"),
+        solver=Solver(jacobian="every_iteration"),
+    )
+    sim = Simulation(every, MPI.COMM_SELF)
+    assert _lag_jacobian(sim) == 1
     sim.close()
     fixed = radial(MPI.COMM_SELF, scheme="petsc", dt=0.05)
     assert fixed.adapt_type == "none"
@@ -172,6 +181,15 @@ def test_defaults_and_command_line_type(options, caplog):
     assert (sim.ts_type, sim.adapt_type) == ("arkimex", "dsp")
     assert "ts_type arkimex, ts_adapt_type dsp" in caplog.text
     sim.close()
+
+
+def _lag_jacobian(sim) -> int:
+    """SNESGetLagJacobian (not wrapped by petsc4py 3.22; PetscInt is 32-bit here)."""
+    lag = ctypes.c_int32(0)
+    fn = ctypes.CDLL(sim._lib._name).SNESGetLagJacobian
+    fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int32)]
+    fn(ctypes.c_void_p(sim.ts.getSNES().handle), ctypes.byref(lag))
+    return lag.value
 
 
 def test_scene_options_and_refusals(options):
