@@ -264,6 +264,12 @@ class Time:
     ``dt``; adaptive with its own error estimate and a PI controller, the same ``tol``
     and ``rtol`` — :mod:`fem_drum.timestepping.controller`).  The presets were measured
     for backward Euler and are refused with ``"bdf2"``.
+
+    ``scheme = "petsc"`` hands the semi-discrete system to PETSc TS
+    (:mod:`fem_drum.timestepping.petsc_ts`): ``tol`` is TS's absolute tolerance on ψ
+    (μ excluded), ``adaptive`` chooses ``ts_adapt_type`` basic or none, ``dt`` is the
+    first (or fixed) step, ``dt_min``/``dt_max`` its limits; ``rtol`` and ``theta`` are
+    not used and ``accuracy`` is refused.
     """
 
     dt: float = 0.01
@@ -294,7 +300,14 @@ class Time:
             positive("time.dt_max", self.dt_max)
             if self.dt_max < self.dt:
                 fail("time.dt_max", self.dt_max, f"must be at least dt = {self.dt}")
-        choice("time.scheme", self.scheme, ("backward_euler", "theta", "bdf2"))
+        choice("time.scheme", self.scheme, ("backward_euler", "theta", "bdf2", "petsc"))
+        if self.scheme == "petsc" and self.accuracy is not None:
+            fail(
+                "time.accuracy",
+                self.accuracy,
+                'the presets are measured for "backward_euler"; with scheme = "petsc" '
+                "set time.tol (PETSc TS's absolute tolerance on ψ) instead",
+            )
         finite("time.theta", self.theta)
         if not 0.5 <= self.theta <= 1:
             fail("time.theta", self.theta, "must lie in [0.5, 1]")

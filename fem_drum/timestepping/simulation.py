@@ -604,3 +604,13 @@ class Simulation:
             for obj in self._mass_solver:
                 obj.destroy()
             self._mass_solver = None
+
+    def __new__(cls, *args, **kwargs):
+        """With ``time.scheme = "petsc"``: a
+        :class:`~fem_drum.timestepping.petsc_ts.TSSimulation`."""
+        scene = args[0] if args else kwargs.get("scene")
+        if cls is Simulation and getattr(scene.time, "scheme", None) == "petsc":
+            from fem_drum.timestepping.petsc_ts import TSSimulation
+
+            cls = TSSimulation
+        return super().__new__(cls)
