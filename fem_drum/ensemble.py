@@ -15,6 +15,7 @@ import subprocess
 import sys
 import tempfile
 import time as _time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -164,13 +165,15 @@ def coarsening(folders, positions=None, threshold: float | None = None):
             rows.append([mean_domain_length(y, axial_line(x, y, g, x0), L, level) for x0 in xs])
         per_run.append(np.array(rows))
     data = np.array(per_run)  # (runs, times, positions)
-    mean = np.nanmean(data, axis=0)
     n = np.sum(np.isfinite(data), axis=0)
-    sem = (
-        np.nanstd(data, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))
-        if len(folders) > 1
-        else np.zeros_like(mean)
-    )
+    with warnings.catch_warnings():  # no run with domains yet (t = 0): nan, by design
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(data, axis=0)
+        sem = (
+            np.nanstd(data, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))
+            if len(folders) > 1
+            else np.zeros_like(mean)
+        )
     return np.array(times), xs, mean, sem, data
 
 
