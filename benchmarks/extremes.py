@@ -66,9 +66,12 @@ CASES = [
     Case("a0.1", "strong drive", model={"a": 0.1}),
     Case("a0.2", "saturating drive, h = 0.1", model={"a": 0.2}, domain={"h": 0.1}),
     Case("a0.2h0.05", "saturating drive, h = 0.05", model={"a": 0.2}, domain={"h": 0.05}),
-    Case("a0.2h0.2", "saturating drive, interfaces under-resolved", model={"a": 0.2},
+    # the ψ (artanh) form's limits: these pin it ("auto" takes the entropy form where
+    # the drive saturates; fem_drum.scene.formulation, docs/stability.md)
+    Case("a0.2h0.2", "saturating drive, interfaces under-resolved",
+         model={"a": 0.2, "formulation": "artanh"},
          expect="failed", because="reached ±1 to double precision"),
-    Case("a0.5", "saturation beyond double precision", model={"a": 0.5},
+    Case("a0.5", "saturation the ψ form cannot carry", model={"a": 0.5, "formulation": "artanh"},
          expect="failed", because="reached ±1 to double precision", fd_expect="failed"),
     Case("a-0.03", "reversed drive: glass-rich centre", model={"a": -0.03}),
     # the quadratic coefficient b
@@ -103,6 +106,7 @@ CASES = [
     # geometry and long times
     Case("R0.25", "a thin drum", domain={"R": 0.25, "h": 0.025}),
     Case("R32", "a wide drum (a R² = 31)", domain={"R": 32.0, "h": 0.5},
+         model={"formulation": "artanh"},
          expect="failed", because="reached ±1 to double precision", fd_expect="failed"),
     Case("t1e6", "1D to t = 1e6", time={"t_end": 1e6, "dt_max": 1e5}, slow=True),
     Case("L2cells", "2D, L = 2 cells", domain={"L": 1.0, "h": 0.5}),

@@ -50,11 +50,12 @@ def set_w(sim, f):
 
 # ------------------------------------------------------------------- registration
 def test_the_scene_knows_every_registered_formulation():
-    assert FORMULATION_NAMES == tuple(FORMULATIONS)
+    # "auto" is no formulation of its own: it picks one (tests/test_formulation_choice.py)
+    assert FORMULATION_NAMES == ("auto", *FORMULATIONS)
     assert Model(formulation="entropy").formulation == "entropy"
     with pytest.raises(SceneError, match='"entropy"'):
         Model(formulation="w")
-    assert Model().formulation == "artanh"  # opt-in: the default is unchanged
+    assert Model().formulation == "auto"  # issue 15, item 3: the default chooses
 
 
 def test_maps_between_w_and_psi():

@@ -197,14 +197,16 @@ def test_saturating_drive_converges_under_refinement(comm, outcomes):
 
 @pytest.mark.extreme
 def test_saturating_run_stops_with_the_reason_and_keeps_its_state(tmp_path):
-    """`fem-drum run` on the a = 0.5 case: exit 1, the reason on the console, and the
-    last good state (inside (−1, 1), before the failure time) in the checkpoint."""
+    """`fem-drum run` on the a = 0.5 case in the ψ form (set explicitly: "auto" takes
+    the entropy form here): exit 1, the reason on the console, and the last good state
+    (inside (−1, 1), before the failure time) in the checkpoint."""
     import json
     import subprocess
 
     scene = tmp_path / "s.toml"
     scene.write_text(
-        "[domain]\nR = 4.0\nh = 0.2\n[model]\na = 0.5\nb = 0.9\n[initial]\nseed = 1\n"
+        '[domain]\nR = 4.0\nh = 0.2\n[model]\na = 0.5\nb = 0.9\nformulation = "artanh"\n'
+        "[initial]\nseed = 1\n"
         "[time]\ndt = 0.01\nt_end = 5.0\nadaptive = true\n"
     )
     out = tmp_path / "run"

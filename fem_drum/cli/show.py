@@ -16,6 +16,7 @@ def run(args) -> int:
 
     from fem_drum.discretisation import build_mesh
     from fem_drum.physics import Physics
+    from fem_drum.scene.formulation import choose_formulation
 
     scene = load_scene(args.scene, args.set)
     work = scene.dimensionless()
@@ -51,7 +52,9 @@ def run(args) -> int:
             )
         kind = d.mesh_file or ("interval" if d.dim == 1 else f"{d.cell} {d.cells()}")
         print(f"domain: {where}; mesh: {kind}, {cells} cells, h = {d.h:g}")
-        first = "w = artanh ψ" if work.model.formulation == "entropy" else "ψ"
+        choice = choose_formulation(work)
+        first = "w = artanh ψ" if choice.name == "entropy" else "ψ"
+        print(choice.line())
         print(
             f"unknowns: {2 * n} (P{d.degree} x P{d.degree}: {first} and μ, {n} each"
             + (", before the periodic identification)" if d.dim == 2 else ")")

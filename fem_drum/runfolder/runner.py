@@ -67,6 +67,8 @@ from fem_drum.runfolder.storage import (
 from fem_drum.runfolder.tables import TIMESERIES, TimeSeriesWriter, truncate_timeseries
 from fem_drum.runfolder.units import OutputUnits
 from fem_drum.scene import Scene, SceneError, apply_override, check_restart
+from fem_drum.scene.formulation import FormulationChoice, choose_formulation
+from fem_drum.scene.formulation import resolved as resolved_formulation
 
 if TYPE_CHECKING:
     from fem_drum.timestepping import Simulation, StepRecord
@@ -197,6 +199,8 @@ def _run(
         t = sim.t * units.time
         return RunSummary(t, 0, 0, 0.0, comm.size, "interrupted", str(folder), signum)
 
+    choice = sim.formulation_choice
+    chosen = {"formulation": choice.name, "formulation_reason": choice.reason}
     out = work.output
     t_end = work.time.t_end
     # without output times, the fields file still holds the initial and the final state
@@ -234,7 +238,7 @@ def _run(
             atomic_write(folder / SCENE, scene.to_toml())
 
         _on_rank0(comm, start_folder)
-        write_status(folder, comm, "running", sim.t * units.time, units.describe())
+        write_status(folder, comm, "running", sim.t * units.time, units.describe(), **chosen)
         marking["armed"] = True
         if checkpoint is not None:
             for line in (
@@ -326,6 +330,7 @@ def _run(
         f"fem-drum {__version__}: {_describe(work, sim)} on {comm.size} rank(s), "
         f"t = {sim.t * units.time:g} → {t_end * units.time:g}{units.suffix}"
     )
+    say.info(choice.line())
     status, signum, reason = "finished", 0, ""
     try:
         for target in targets:
@@ -362,6 +367,7 @@ def _run(
     extra = {"reason": reason} if reason else {}
     if status == "interrupted":
         extra = {"signal": signal_name(signum), "interrupted_at": _now()}
+    extra.update(chosen)
     try:
         write_status(folder, comm, status, t_out(saved["t"]), units.describe(), **extra)
     except WriteFailure as exc:
@@ -469,8 +475,20 @@ def _resume(folder: Path, scene: Scene, work: Scene, comm: MPI.Comm, say):
     old = state.get("scene")
     if old is None:  # a checkpoint of the first format: compare with the folder's scene
         old = _stored_scene(folder, comm)
+    # the formulation the state is in: recorded in the checkpoint, else what the run's
+    # scene says or resolves to ("auto" is not re-decided on a restart)
+    used = state.get("formulation") or _formulation_of(old) or choose_formulation(work).name
+    new = scene.to_dict()
     if old is not None:
-        check_restart(old, scene.to_dict(), where=f"--restart {folder}")
+        check_restart(
+            _with_formulation(old, used), _with_formulation(new, used), where=f"--restart {folder}"
+        )
+    elif scene.model.formulation not in ("auto", used):
+        raise SceneError(
+            f"--restart {folder}: model.formulation = {scene.model.formulation!r} differs "
+            f"from the run's {used!r}; a restart continues the state it was written with"
+        )
+    work = resolved_formulation(work, used)
     t = float(state["t"])
     t_out = t * OutputUnits(scene.units, scene.domain.dim).time  # in the scene's units
     if work.time.t_end < t * (1 - 1e-12) - 1e-12:
@@ -493,12 +511,36 @@ def _resume(folder: Path, scene: Scene, work: Scene, comm: MPI.Comm, say):
             )
     msh, state, load = ckpt.read_checkpoint(path, comm, state=state)
     sim = Simulation(work, comm, mesh=msh)
+    if scene.model.formulation == "auto":
+        sim.formulation_choice = FormulationChoice(used, "auto", "auto: kept from the checkpoint")
     try:
         load(sim)
     except ckpt.CheckpointError:
         sim.close()
         raise
     return sim, state, path
+
+
+def _formulation_of(old: dict | None) -> str | None:
+    """The concrete formulation a stored scene (a dict) was run in, "auto" resolved."""
+    if old is None:
+        return None
+    name = old.get("model", {}).get("formulation", "auto")
+    if name != "auto":
+        return name
+    try:
+        return choose_formulation(Scene.from_dict(old).dimensionless()).name
+    except (SceneError, ValueError, TypeError):
+        return None
+
+
+def _with_formulation(data: dict, used: str) -> dict:
+    """A scene dict whose "auto" (or, for a scene stored before "auto" existed, missing)
+    formulation reads as the concrete one the run uses."""
+    model = dict(data.get("model", {}))
+    if model.get("formulation", "auto") == "auto":
+        model["formulation"] = used
+    return {**data, "model": model}
 
 
 def _stored_scene(folder: Path, comm: MPI.Comm) -> dict | None:

@@ -29,8 +29,9 @@ from fem_drum.scene.geometry import FreeSurface, depth_of_filling
 from fem_drum.scene.noise import lattice_noise
 from fem_drum.scene.presets import ACCURACY_PRESETS
 
-# the names of fem_drum.formulations.FORMULATIONS (kept here: the scene imports no UFL)
-FORMULATION_NAMES = ("artanh", "log_free", "entropy")
+# the names of fem_drum.formulations.FORMULATIONS (kept here: the scene imports no UFL),
+# and "auto": the choice of fem_drum.scene.formulation.choose_formulation
+FORMULATION_NAMES = ("auto", "artanh", "log_free", "entropy")
 # the largest length a scene may give: q = R² and the mesh coordinates stay finite
 MAX_LENGTH = 1e150
 _PETSC_KEY = re.compile(r"-?[A-Za-z][A-Za-z0-9_]*")
@@ -163,7 +164,9 @@ class Model:
     g > 0 moves the S-rich core towards x > 0).  A coefficient that is zero is not
     assembled.  ``formulation`` selects the artanh (chemical-potential) form, the
     equivalent log-free form of eq. (13), or the entropy-variable form (unknown
-    w = artanh ψ, for states that saturate beyond double precision in ψ).  ``a < 0``
+    w = artanh ψ, for states that saturate beyond double precision in ψ); "auto" (the
+    default) picks the artanh form or the entropy form from a cheap estimate of the
+    steady state's saturation (:mod:`fem_drum.scene.formulation`).  ``a < 0``
     is allowed as a formal reversed drive (G-rich centre).
     """
 
@@ -172,7 +175,7 @@ class Model:
     c: float | None = None
     d: float = 0.0
     e: float = 0.0
-    formulation: str = "artanh"
+    formulation: str = "auto"
     asymmetry: float = 0.0
 
     def __post_init__(self):

@@ -33,6 +33,7 @@ from fem_drum.formulations import make_formulation
 from fem_drum.log import get_logger
 from fem_drum.physics import Physics
 from fem_drum.scene import Scene
+from fem_drum.scene.formulation import choose_formulation
 from fem_drum.solver import MPCAssembler, NewtonSolver, PlainAssembler, RowScaling
 from fem_drum.timestepping.controller import ControllerSettings, StepController
 from fem_drum.timestepping.schemes import make_scheme
@@ -90,7 +91,9 @@ class Simulation:
         self.physics = Physics.from_scene(scene.model, scene.domain)
         self.disc = disc = Discretisation(scene.domain, comm, mesh=mesh, qdeg=qdeg)
         self.mesh, self.W, self.u, self.volume = disc.mesh, disc.W, disc.u, disc.volume
-        self.formulation = form = make_formulation(scene.model.formulation, self.physics)
+        # "auto": the artanh or the entropy form, from the scene (fem_drum.scene.formulation)
+        self.formulation_choice = choose_formulation(scene)
+        self.formulation = form = make_formulation(self.formulation_choice.name, self.physics)
         self.scheme = make_scheme(scene.time)
         # the unknown's first component one step ago (ψₙ, or wₙ)
         self.psi_n = fem.Function(disc.psi_space, name=f"{form.unknown}_n")
@@ -414,8 +417,14 @@ class Simulation:
     # ------------------------------------------------------------ checkpoints
     def checkpoint_state(self) -> dict:
         """Everything besides the fields that the future of the run depends on: t, the
-        step controller's state (:meth:`StepController.state`) and the step count."""
-        return {"t": self.t, **self.controller.state(), "steps": len(self.records) - 1}
+        step controller's state (:meth:`StepController.state`), the step count and the
+        formulation the state is in (what ``"auto"`` resolved to: a restart keeps it)."""
+        return {
+            "t": self.t,
+            **self.controller.state(),
+            "steps": len(self.records) - 1,
+            "formulation": self.formulation.name,
+        }
 
     def checkpoint_fields(self) -> list[fem.Function]:
         """The unknown (ψ, or w), μ and ψ one accepted step ago (ψ itself before the

@@ -1,0 +1,362 @@
+"""Strong segregation, 1D: the transients of issue 15's coverage cases, measured.
+
+Cases (b = 0.9 unless given): a ∈ {0.2, 0.5, 1.0} at R = 4; R ∈ {16, 32, 64} at
+a = 0.03; b ∈ {0.5, 0.9, 1.5, 3} at a = 0.5, R = 4.  Each from ψ₀ = 0 and from noise
+of half-width 0.05 (seed 1, on a lattice of spacing 0.1, so the same noise on every
+mesh) to t = 2·10⁴, adaptive (dt = 0.01 first, the default tolerances), with
+``model.formulation = "auto"`` (the entropy form wherever the drive saturates).
+
+Measured per run: the formulation auto chose, steps (rejected), wall time, mass drift
+max|∫ψ − ∫ψ₀|/|Ω| (∫ψ the residual's quadrature of tanh w), the free energy at the
+start and the end, the accepted steps that raised it beyond Newton's resolution and
+the largest such rise relative to the energy's total decrease, the closest approach
+to ±1 over the run (log10(1 − |ψ|), from the unknown), the number of domains at the
+end (maximal runs of one sign of ψ) and where their interfaces are.
+
+The mesh each case needs (``--mesh``): from h = 0.1, halve until the end state from
+ψ₀ = 0 changes by less than the tolerance: the same number of domains, interfaces
+moved by at most MESH_TOL_X, and the extreme values of w by at most MESH_TOL_W
+relative.
+
+    python3 benchmarks/strong_segregation.py --mesh --out out/strong      # mesh study
+    python3 benchmarks/strong_segregation.py --out out/strong             # the table
+    python3 benchmarks/strong_segregation.py --long 1e6 --out out/strong  # a = 0.5, R = 4
+    python3 benchmarks/strong_segregation.py --only a0.5 --t-end 100      # quick look
+
+``--long T``: a = 0.5, R = 4 from ψ₀ = 0 and from noise to t = T, the end state
+(ψ(0), w(0), w(±R), μ, interface position) in ``long_end_state.csv`` and the whole
+profile in ``long_profile_<start>.csv`` (x, ψ, w, μ) for a comparison with the
+steady-state solver: :func:`compare_with_steady`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from fem_drum.scene import Domain, Initial, Model, Scene, Time
+from fem_drum.timestepping import Simulation, StepFailure
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    a: float
+    R: float
+    b: float = 0.9
+    h: float = 0.1  # the mesh it needs (found by --mesh; docs/stability.md)
+
+
+# fmt: off
+CASES = [
+    Case("a0.2", 0.2, 4.0), Case("a0.5", 0.5, 4.0), Case("a1.0", 1.0, 4.0),
+    Case("R16", 0.03, 16.0), Case("R32", 0.03, 32.0), Case("R64", 0.03, 64.0),
+    Case("b0.5", 0.5, 4.0, 0.5), Case("b1.5", 0.5, 4.0, 1.5), Case("b3", 0.5, 4.0, 3.0),
+]
+# fmt: on
+BY_NAME = {c.name: c for c in CASES}  # b = 0.9 at a = 0.5, R = 4 is "a0.5"
+STARTS = ("zero", "noise")
+T_END = 2e4
+MESH_TOL_X = 0.05  # interfaces may move by this much between h and h/2
+MESH_TOL_W = 0.01  # and max w, min w by this much (relative)
+
+
+def scene(case: Case, start: str, t_end: float = T_END, h: float | None = None, **time_kw):
+    """The case's scene from ``start`` ("zero": ψ₀ = 0; "noise": half-width 0.05)."""
+    if start not in STARTS:
+        raise ValueError(f"start {start!r}: use {' or '.join(STARTS)}")
+    amplitude = 0.0 if start == "zero" else 0.05
+    return Scene(
+        domain=Domain(R=case.R, h=h or case.h),
+        model=Model(a=case.a, b=case.b, formulation="auto"),
+        initial=Initial(mean=0.0, amplitude=amplitude, seed=1, noise_dx=0.1),
+        time=Time(**{"dt": 0.01, "t_end": t_end, "adaptive": True, **time_kw}),
+    )
+
+
+def domains(values: np.ndarray) -> int:
+    """The number of maximal runs of one sign (zeros belong to no run)."""
+    s = np.sign(values)
+    s = s[s != 0]
+    return int(1 + np.count_nonzero(s[1:] != s[:-1])) if s.size else 0
+
+
+def interfaces(x: np.ndarray, values: np.ndarray) -> list[float]:
+    """The zeros of the piecewise-linear interpolant of ``values`` (nodal, sorted x)."""
+    out = []
+    for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        v0, v1 = values[i], values[i + 1]
+        out.append(float(x[i] + (x[i + 1] - x[i]) * v0 / (v0 - v1)))
+    return out
+
+
+@dataclass
+class Result:
+    case: str
+    start: str
+    a: float
+    R: float
+    b: float
+    h: float
+    formulation: str
+    t: float
+    status: str
+    steps: int
+    rejected: int
+    wall: float
+    mass_drift: float
+    energy_start: float
+    energy_end: float
+    energy_rises: int  # accepted steps that raised F beyond Newton's resolution
+    max_rise_rel: float  # the largest such rise / (F_start − F_end)
+    log10_gap: float  # min over the run of log10(1 − |ψ|)
+    domains_end: int
+    interfaces_end: list = field(default_factory=list)
+    w_max: float = math.nan
+    w_min: float = math.nan
+    mu_mean: float = math.nan
+    finite: bool = True
+
+
+def run(
+    case: Case,
+    start: str,
+    t_end: float = T_END,
+    h: float | None = None,
+    comm=MPI.COMM_WORLD,
+    snapshots=(),
+    on_step=None,
+    **time_kw,
+):
+    """Run one case; returns (Result, sim-free end profile dict, snapshots list)."""
+    sc = scene(case, start, t_end, h, **time_kw)
+    t0 = time.perf_counter()
+    sim = Simulation(sc, comm)
+    unknown = sim.formulation.unknown
+    status = "ran"
+    shots = []
+    try:
+        for target in sorted(set(snapshots) | {t_end}):
+            sim.advance(target, callback=on_step)
+            if target in snapshots:
+                x, u = sim.gather(unknown)
+                shots.append((sim.t, x[:, 0].copy(), u.copy()))
+    except StepFailure as exc:
+        status = f"stopped: {exc}"
+    wall = time.perf_counter() - t0
+    hist = sim.history()
+    x, u = sim.gather(unknown)
+    x = x[:, 0]
+    _, mu = sim.gather("mu")
+    psi = np.tanh(u) if unknown == "w" else u
+    w = u if unknown == "w" else np.arctanh(np.clip(u, -1 + 1e-16, 1 - 1e-16))
+    energy = hist["energy"]
+    rises = np.diff(energy)
+    slack = sim.energy_slack()
+    drop = energy[0] - energy[-1]
+    big = rises[rises > slack]
+    if "log10_gap" in hist:
+        gap = float(np.min(hist["log10_gap"]))
+    else:
+        c = min(1 - hist["psi_max"].max(), 1 + hist["psi_min"].min())
+        gap = math.log10(c) if c > 0 else -math.inf
+    res = Result(
+        case=case.name,
+        start=start,
+        a=case.a,
+        R=case.R,
+        b=case.b,
+        h=sc.domain.h,
+        formulation=sim.formulation.name,
+        t=float(sim.t),
+        status=status,
+        steps=len(hist["t"]) - 1,
+        rejected=int(hist["rejected"].sum()),
+        wall=wall,
+        mass_drift=float(np.max(np.abs(hist["mass"] - hist["mass"][0]))),
+        energy_start=float(energy[0]),
+        energy_end=float(energy[-1]),
+        energy_rises=int(big.size),
+        max_rise_rel=float(big.max() / drop) if big.size and drop > 0 else 0.0,
+        log10_gap=gap,
+        domains_end=domains(psi),
+        interfaces_end=interfaces(x, psi),
+        w_max=float(w.max()),
+        w_min=float(w.min()),
+        mu_mean=float(np.mean(mu)),
+        finite=bool(np.all(np.isfinite(sim.u.x.array))),
+    )
+    profile = {"x": x, "psi": psi, "w": w, "mu": mu}
+    sim.close()
+    return res, profile, shots
+
+
+def end_state_change(coarse: Result, fine: Result) -> tuple[bool, str]:
+    """Whether the end state changed by less than the mesh tolerance, and how much."""
+    if coarse.domains_end != fine.domains_end:
+        return False, f"domains {coarse.domains_end} → {fine.domains_end}"
+    dx = max((abs(p - q) for p, q in zip(coarse.interfaces_end, fine.interfaces_end)), default=0.0)
+    dw = max(
+        abs(coarse.w_max - fine.w_max) / abs(fine.w_max),
+        abs(coarse.w_min - fine.w_min) / abs(fine.w_min),
+    )
+    ok = dx <= MESH_TOL_X and dw <= MESH_TOL_W
+    return ok, f"interfaces moved ≤ {dx:.3g}, extreme w changed ≤ {dw:.2g} (relative)"
+
+
+def mesh_study(case: Case, t_end=T_END, h0=0.1, h_min=0.00625, comm=MPI.COMM_WORLD, log=print):
+    """Halve h from h0 until the end state from ψ₀ = 0 changes by less than the
+    tolerance; returns (h, list of (h, Result, verdict))."""
+    h, rows = h0, []
+    prev, _, _ = run(case, "zero", t_end, h, comm)
+    rows.append((h, prev, ""))
+    log(f"{case.name}: h = {h:g}: {_brief(prev)}")
+    while h / 2 >= h_min:
+        res, _, _ = run(case, "zero", t_end, h / 2, comm)
+        ok, how = (
+            end_state_change(prev, res)
+            if res.status == "ran" == prev.status
+            else (False, "a run stopped")
+        )
+        rows.append((h / 2, res, how))
+        log(f"{case.name}: h = {h / 2:g}: {_brief(res)}; {how}")
+        if ok:
+            return h, rows
+        h, prev = h / 2, res
+    return math.nan, rows
+
+
+def _brief(r: Result) -> str:
+    return (
+        f"{r.status[:60]}, {r.formulation}, {r.steps} steps, {r.wall:.1f} s, "
+        f"{r.domains_end} domains at {[round(v, 3) for v in r.interfaces_end]}, "
+        f"w ∈ [{r.w_min:.4g}, {r.w_max:.4g}]"
+    )
+
+
+def compare_with_steady(profile_csv, x, psi, w=None) -> dict:
+    """Differences between a stored end profile (``long_profile_*.csv``) and a steady
+    state (x, ψ[, w]) from another solver, e.g. fem_drum.stability's: max |Δψ|, max |Δw|
+    (interpolated onto the stored x) and the shift of the interface (zero of ψ)."""
+    data = np.genfromtxt(profile_csv, delimiter=",", names=True)
+    order = np.argsort(x)
+    x, psi = np.asarray(x)[order], np.asarray(psi)[order]
+    out = {"max_dpsi": float(np.max(np.abs(np.interp(data["x"], x, psi) - data["psi"])))}
+    if w is not None:
+        w = np.asarray(w)[order]
+        out["max_dw"] = float(np.max(np.abs(np.interp(data["x"], x, w) - data["w"])))
+    mine, theirs = interfaces(data["x"], data["psi"]), interfaces(x, psi)
+    if len(mine) == len(theirs):
+        out["interface_shift"] = max((abs(p - q) for p, q in zip(mine, theirs)), default=0.0)
+    return out
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def table(results: list[Result]) -> str:
+    head = (
+        "| case | start | h | form | steps (rej.) | wall s | mass drift | F start → end | "
+        "F rises (max/ΔF) | min log10(1−\\|ψ\\|) | domains | interfaces |"
+    )
+    lines = [head, "|" + "---|" * 12]
+    for r in results:
+        mono = "none" if r.energy_rises == 0 else f"{r.energy_rises} ({r.max_rise_rel:.1g})"
+        lines.append(
+            f"| {r.case} | {r.start} | {r.h:g} | {r.formulation} | {r.steps} ({r.rejected}) | "
+            f"{r.wall:.1f} | {r.mass_drift:.1e} | {r.energy_start:.4g} → {r.energy_end:.4g} | "
+            f"{mono} | {r.log10_gap:.1f} | {r.domains_end} | "
+            f"{', '.join(f'{v:.3f}' for v in r.interfaces_end)} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--only", nargs="*", help="case names")
+    p.add_argument("--starts", nargs="*", default=list(STARTS))
+    p.add_argument("--t-end", type=float, default=T_END)
+    p.add_argument("--h", type=float, default=None, help="override every case's mesh")
+    p.add_argument("--mesh", action="store_true", help="the mesh study instead")
+    p.add_argument("--long", type=float, default=None, help="a = 0.5, R = 4 to this t")
+    p.add_argument("--out", default="out/strong")
+    args = p.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    out = Path(args.out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+
+    def say(msg):
+        if comm.rank == 0:
+            print(msg, flush=True)
+
+    cases = [BY_NAME[n] for n in args.only] if args.only else CASES
+    if args.mesh:
+        rows = []
+        for case in cases:
+            h, study = mesh_study(case, args.t_end, comm=comm, log=say)
+            say(f"{case.name}: needs h = {h:g}")
+            for _h, r, how in study:
+                rows.append({**_flat(r), "verdict": how, "needs_h": h})
+        if comm.rank == 0:
+            write_csv(out / "mesh_study.csv", rows)
+        return
+    if args.long is not None:
+        case = BY_NAME["a0.5"]
+        rows = []
+        for start in args.starts:
+            res, prof, _ = run(case, start, args.long, args.h, comm)
+            say(_brief(res))
+            x = prof["x"]
+            i0 = int(np.argmin(np.abs(x)))
+            rows.append(
+                {
+                    **_flat(res),
+                    "psi0": prof["psi"][i0],
+                    "w0": prof["w"][i0],
+                    "w_left": prof["w"][0],
+                    "w_right": prof["w"][-1],
+                    "mu": float(np.mean(prof["mu"])),
+                    "mu_spread": float(np.ptp(prof["mu"])),
+                }
+            )
+            if comm.rank == 0:
+                write_csv(
+                    out / f"long_profile_{start}.csv",
+                    [dict(zip(prof, v)) for v in zip(*prof.values())],
+                )
+        if comm.rank == 0:
+            write_csv(out / "long_end_state.csv", rows)
+        return
+    results = []
+    for case in cases:
+        for start in args.starts:
+            res, _, _ = run(case, start, args.t_end, args.h, comm)
+            say(_brief(res))
+            results.append(res)
+    if comm.rank == 0:
+        write_csv(out / "strong_segregation.csv", [_flat(r) for r in results])
+        (out / "strong_segregation.md").write_text(table(results) + "\n")
+        print(table(results))
+
+
+def _flat(r: Result) -> dict:
+    d = asdict(r)
+    d["interfaces_end"] = json.dumps([round(v, 4) for v in r.interfaces_end])
+    return d
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""``model.formulation = "auto"``: which form of the equations a scene is solved in.
+
+The ψ (artanh) form is the faster one (measured: the entropy form costs 1.27–1.56× per
+step, docs/stability.md), but its unknown cannot carry a state closer to ±1 than double
+precision resolves, and Newton in ψ stops ("ψ reached ±1 to double precision") well
+before that when the drive saturates the mixture.  The entropy form (w = artanh ψ)
+carries any saturation.  "auto" decides from the scene alone, before anything is
+discretised, with a sharp-interface estimate of the steady state's closest approach
+to ±1 (NumPy, microseconds):
+
+- In strong segregation the profile is ψ ≈ ±1 in domains separated by thin
+  interfaces; where ψ ≈ ±1, ∇²ψ ≈ 0 and the static equation ψ″ − artanh ψ + s(ψ, x)
+  = C gives w = artanh ψ ≈ s(±1, x) − C.
+- Which phase a point takes: the one its drive prefers, p(x) = ½∫₋₁¹ s dψ
+  = a q + g x + d q/3 above or below C; C is the level at which the "+" region
+  {p > C} holds the mixture's mean, |{p > C}|/|surface| = (1 + mean)/2 (the interface
+  sits where the two phases' drives balance, w ≈ s(0, x) − C ≈ 0 there).
+- The estimate: W = max(max_{p>C} (s(1, x) − C), max_{p<C} (C − s(−1, x))), and
+  1 − |ψ| ≈ 1 − tanh W = 2e^{−2W}/(1 + e^{−2W}).
+
+Checked against the static problem solved in w (issue 15's FD solve): a = 0.5, R = 4
+gives C = 6, W = 10.9 (1 − ψ(0) ≈ 7e-10; the FD solve 1e-9) and −6.9 at the wall
+(2e-6; 1e-6); a = 0.03, R = 16: 1.5e-9 (2e-9); R = 32: W = 39.3 (w(0) ≈ 39).  In weak
+segregation (|ψ| well below 1) it over-states the saturation, which errs on the safe
+side.  The initial state's own closest approach (|mean| + amplitude) is taken too.
+
+The rule: the ψ form when the estimate is at least :data:`PSI_FORM_MIN_GAP` and the
+mesh resolves the saturated interfaces, h·W ≤ :data:`PSI_FORM_MAX_HW`; the entropy form
+otherwise.  Both limits are measured (docs/stability.md, "Choosing the formulation").
+The choice is made once, recorded in the run folder (run.json, the checkpoint) and
+kept by a restart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# the ψ form where the estimated steady-state 1 − |ψ| is at least this (measured)
+PSI_FORM_MIN_GAP = 1e-6
+# ... and the mesh resolves the interfaces of the saturated state: h·W at most this
+PSI_FORM_MAX_HW = 1.0
+# points of the radial interval the estimate is evaluated at
+_POINTS = 4001
+
+
+@dataclass(frozen=True)
+class SaturationEstimate:
+    """The sharp-interface estimate of a scene's steady state (dimensionless)."""
+
+    C: float  # the static constant (−μ of the steady state)
+    w_max: float  # w ≈ s(1, x) − C, largest over the "+" phase (≤ 0: no "+" phase)
+    w_min: float  # w ≈ s(−1, x) − C, smallest over the "−" phase
+    initial_gap: float  # 1 − max|ψ₀| bound from the initial mixture
+
+    @property
+    def W(self) -> float:
+        return max(self.w_max, -self.w_min, 0.0)
+
+    @property
+    def log10_gap(self) -> float:
+        """log10 of the estimated closest approach 1 − |ψ| (steady state and start)."""
+        steady = _log10_gap_of(self.W)
+        if self.initial_gap < 1:
+            return min(steady, math.log10(self.initial_gap))
+        return steady
+
+
+@dataclass(frozen=True)
+class FormulationChoice:
+    """The formulation a scene is solved in and why (one line)."""
+
+    name: str
+    requested: str
+    reason: str
+    estimate: SaturationEstimate | None = None
+
+    def line(self) -> str:
+        return f"formulation {self.name} ({self.reason})"
+
+
+def _log10_gap_of(w: float) -> float:
+    a = abs(w)
+    return math.log10(2.0) - 2 * a / math.log(10.0) - math.log10(1 + math.exp(-2 * a))
+
+
+def _scene_mean(scene) -> float:
+    """The mixture's mean: initial.mean, or the mean of initial.function over a grid."""
+    init, d = scene.initial, scene.domain
+    if init.function is None:
+        return float(init.mean)
+    lo, hi = d.surface.interval
+    x = np.linspace(lo, hi, 401)
+    if d.L is None:
+        pts = np.zeros((3, x.size))
+        pts[0] = x
+    else:
+        y = np.linspace(0.0, d.L, 101, endpoint=False)
+        X, Y = np.meshgrid(x, y, indexing="ij")
+        pts = np.zeros((3, X.size))
+        pts[0], pts[1] = X.ravel(), Y.ravel()
+    return float(np.mean(init.evaluate(pts, d)))
+
+
+def _initial_gap(scene) -> float:
+    init = scene.initial
+    if init.function is not None:
+        return 1.0  # its values are only known on the mesh; the steady estimate decides
+    return 1.0 - (abs(init.mean) + init.amplitude)
+
+
+def estimate_saturation(scene) -> SaturationEstimate:
+    """The sharp-interface estimate of the steady state's saturation (module docstring);
+    ``scene`` in any units (it is made dimensionless first)."""
+    scene = scene.dimensionless()
+    m, d = scene.model, scene.domain
+    surface = d.surface
+    lo, hi = surface.interval
+    x = np.linspace(lo, hi, _POINTS)
+    q = surface.q(x)
+    a, b, c, dd, e, g = m.a, m.b, m.c_value, m.d, m.e, m.asymmetry
+
+    def s(psi):
+        return a * q + g * x + (b + c * q) * psi + dd * q * psi**2 + e * q * psi**3
+
+    p = a * q + g * x + dd * q / 3.0  # ½∫₋₁¹ s dψ: which phase x prefers
+    mean = _scene_mean(scene)
+    plus = (1.0 + mean) / 2.0  # the "+" phase's share of the surface
+    order = np.sort(p)[::-1]  # the points by preference for "+", most first
+    k = int(round(plus * x.size))  # the k most "+"-preferring points are "+"
+    if k <= 0:
+        C = float(order[0])
+    elif k >= x.size:
+        C = float(order[-1])
+    else:
+        C = 0.5 * float(order[k - 1] + order[k])
+    is_plus = p > C
+    if k > 0 and not np.any(is_plus):  # a flat p (no drive): the points are tied
+        is_plus = np.zeros(x.size, dtype=bool)
+        is_plus[:k] = True
+    w_plus = s(1.0) - C
+    w_minus = s(-1.0) - C
+    w_max = float(np.max(w_plus[is_plus])) if np.any(is_plus) else 0.0
+    w_min = float(np.min(w_minus[~is_plus])) if np.any(~is_plus) else 0.0
+    return SaturationEstimate(C, w_max, w_min, _initial_gap(scene))
+
+
+def choose_formulation(scene) -> FormulationChoice:
+    """The formulation ``scene`` is solved in: its ``model.formulation``, or for "auto"
+    the rule of the module docstring."""
+    requested = scene.model.formulation
+    if requested != "auto":
+        return FormulationChoice(requested, requested, "as the scene sets")
+    est = estimate_saturation(scene)
+    h = scene.dimensionless().domain.h
+    gap = est.log10_gap
+    where = (
+        f"sharp-interface estimate of the steady state: μ ≈ {-est.C:.3g}, "
+        f"w ∈ [{est.w_min:.3g}, {est.w_max:.3g}], 1 − |ψ| ≈ 1e{gap:.1f}"
+    )
+    if gap < math.log10(PSI_FORM_MIN_GAP):
+        return FormulationChoice("entropy", requested, f"auto: {where} < {PSI_FORM_MIN_GAP:g}", est)
+    if h is not None and h * est.W > PSI_FORM_MAX_HW:
+        return FormulationChoice(
+            "entropy",
+            requested,
+            f"auto: {where}; h·|w| = {h * est.W:.3g} > {PSI_FORM_MAX_HW:g} under-resolves "
+            "the saturated interfaces in ψ",
+            est,
+        )
+    return FormulationChoice("artanh", requested, f"auto: {where} ≥ {PSI_FORM_MIN_GAP:g}", est)
+
+
+def resolved(scene, name: str):
+    """``scene`` with ``model.formulation`` set to ``name`` (a concrete formulation)."""
+    import dataclasses
+
+    if scene.model.formulation == name:
+        return scene
+    return dataclasses.replace(scene, model=dataclasses.replace(scene.model, formulation=name))
