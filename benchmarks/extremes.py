@@ -64,10 +64,12 @@ CASES = [
     Case("a0", "no radial drive, b < 1: the mixture relaxes", model={"a": 0.0}),
     Case("a1e-4", "weak drive", model={"a": 1e-4}),
     Case("a0.1", "strong drive", model={"a": 0.1}),
-    Case("a0.2", "saturating drive, h = 0.1", model={"a": 0.2}, domain={"h": 0.1}),
-    Case("a0.2h0.05", "saturating drive, h = 0.05", model={"a": 0.2}, domain={"h": 0.05}),
-    # the ψ (artanh) form's limits: these pin it ("auto" takes the entropy form where
-    # the drive saturates; fem_drum.scene.formulation, docs/stability.md)
+    # the ψ (artanh) form at and beyond its limits: these pin it ("auto" takes the
+    # entropy form below an estimated 1 − |ψ| of 1e-3; fem_drum.scene.formulation)
+    Case("a0.2", "saturating drive, h = 0.1", model={"a": 0.2, "formulation": "artanh"},
+         domain={"h": 0.1}),
+    Case("a0.2h0.05", "saturating drive, h = 0.05",
+         model={"a": 0.2, "formulation": "artanh"}, domain={"h": 0.05}),
     Case("a0.2h0.2", "saturating drive, interfaces under-resolved",
          model={"a": 0.2, "formulation": "artanh"},
          expect="failed", because="reached ±1 to double precision"),

@@ -27,13 +27,27 @@ from fem_drum.timestepping import Simulation, StepFailure
 
 # (a, R, b, h): the drive at R = 4; the drum at a = 0.03; b at two drives; the mesh
 GRID = (
-    [(a, 4.0, 0.9, 0.1) for a in (0.03, 0.1, 0.2, 0.3, 0.4, 0.5, 1.0)]
-    + [(a, 4.0, 0.9, 0.2) for a in (0.1, 0.15, 0.2, 0.3)]
-    + [(a, 4.0, 0.9, 0.05) for a in (0.2, 0.3, 0.4, 0.5)]
-    + [(0.03, R, 0.9, 0.1) for R in (6.0, 8.0, 10.0, 12.0, 16.0, 32.0)]
-    + [(0.03, R, 0.9, 0.2) for R in (6.0, 8.0, 12.0)]
-    + [(a, 4.0, b, 0.1) for a in (0.1, 0.3, 0.5) for b in (0.5, 1.5, 3.0)]
-    + [(0.0, 4.0, 3.0, 0.1), (0.0, 4.0, 3.0, 0.2)]
+    [
+        (a, 4.0, 0.9, h)
+        for h in (0.05, 0.1, 0.2)
+        for a in (0.03, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.7, 1.0)
+    ]
+    + [
+        (0.03, R, 0.9, h)
+        for h in (0.1, 0.2)
+        for R in (5.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 24.0, 32.0)
+    ]
+    + [(a, 4.0, b, 0.1) for a in (0.1, 0.2, 0.3, 0.5) for b in (0.5, 1.5, 3.0)]
+    + [(0.0, 4.0, 3.0, 0.1), (0.0, 4.0, 3.0, 0.2), (0.0, 4.0, 5.0, 0.1), (0.0, 4.0, 8.0, 0.1)]
+    # coarse meshes (the 2D scenes' h = 0.25 and 0.5, and beyond)
+    + [(a, 4.0, 0.9, h) for h in (0.25, 0.5) for a in (0.03, 0.05, 0.1, 0.15, 0.2)]
+    + [(0.0, 4.0, 3.0, h) for h in (0.25, 0.5)]
+    + [(0.03, R, 0.9, h) for h in (0.25, 0.5) for R in (8.0, 10.0)]
+    + [(a, 4.0, 0.9, 0.5) for a in (0.11, 0.12, 0.13, 0.14)]
+    + [(0.03, 9.0, 0.9, 0.5)]
+    + [(a, 4.0, 0.9, 1.0) for a in (0.05, 0.08, 0.1, 0.12)]
+    + [(0.03, 8.0, 0.9, 1.0)]
+    + [(a, 4.0, 0.9, 2.0) for a in (0.03, 0.1, 0.15)]
 )
 
 
@@ -47,9 +61,9 @@ def scene(a, R, b, h, formulation, t_end):
 
 
 def run(sc):
-    """(status, t reached, steps, wall, closest log10(1 − |ψ|) over the run)."""
+    """(status, t reached, steps, wall time of the stepping, closest log10(1 − |ψ|))."""
+    sim = Simulation(sc, MPI.COMM_SELF)  # the forms' JIT compilation is not timed
     start = time.perf_counter()
-    sim = Simulation(sc, MPI.COMM_SELF)
     status = "ran"
     try:
         sim.advance(sc.time.t_end)

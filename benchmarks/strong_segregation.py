@@ -11,7 +11,8 @@ max|∫ψ − ∫ψ₀|/|Ω| (∫ψ the residual's quadrature of tanh w), the fr
 start and the end, the accepted steps that raised it beyond Newton's resolution and
 the largest such rise relative to the energy's total decrease, the closest approach
 to ±1 over the run (log10(1 − |ψ|), from the unknown), the number of domains at the
-end (maximal runs of one sign of ψ) and where their interfaces are.
+end (S-rich domains: maximal runs of ψ > 0; the single-core steady state has one) and
+where the interfaces (zeros of ψ) are.
 
 The mesh each case needs (``--mesh``): from h = 0.1, halve until the end state from
 ψ₀ = 0 changes by less than the tolerance: the same number of domains, interfaces
@@ -83,10 +84,10 @@ def scene(case: Case, start: str, t_end: float = T_END, h: float | None = None, 
 
 
 def domains(values: np.ndarray) -> int:
-    """The number of maximal runs of one sign (zeros belong to no run)."""
-    s = np.sign(values)
-    s = s[s != 0]
-    return int(1 + np.count_nonzero(s[1:] != s[:-1])) if s.size else 0
+    """The number of S-rich domains: maximal runs of ψ > 0 (the single-core steady
+    state has one, flanked by the G-rich walls)."""
+    pos = np.asarray(values) > 0
+    return int(np.count_nonzero(pos[1:] & ~pos[:-1]) + (1 if pos.size and pos[0] else 0))
 
 
 def interfaces(x: np.ndarray, values: np.ndarray) -> list[float]:
@@ -138,8 +139,8 @@ def run(
 ):
     """Run one case; returns (Result, sim-free end profile dict, snapshots list)."""
     sc = scene(case, start, t_end, h, **time_kw)
+    sim = Simulation(sc, comm)  # the forms' JIT compilation is not timed
     t0 = time.perf_counter()
-    sim = Simulation(sc, comm)
     unknown = sim.formulation.unknown
     status = "ran"
     shots = []
@@ -291,6 +292,7 @@ def main(argv=None):
     p.add_argument("--h", type=float, default=None, help="override every case's mesh")
     p.add_argument("--mesh", action="store_true", help="the mesh study instead")
     p.add_argument("--long", type=float, default=None, help="a = 0.5, R = 4 to this t")
+    p.add_argument("--figure", default=None, help="the coarsening figure (PNG path)")
     p.add_argument("--out", default="out/strong")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -303,6 +305,15 @@ def main(argv=None):
             print(msg, flush=True)
 
     cases = [BY_NAME[n] for n in args.only] if args.only else CASES
+    if args.figure:
+        runs = figure(Path(args.figure), args.t_end, comm, log=say)
+        if comm.rank == 0:
+            rows = [
+                {"variant": lab, "t": t, "domains": int(n)} for lab, _, _, c in runs for t, n in c
+            ]
+            write_csv(out / "coarsening_domains.csv", rows)
+            write_csv(out / "coarsening_runs.csv", [_flat(r) for _, r, _, _ in runs])
+        return
     if args.mesh:
         rows = []
         for case in cases:
@@ -350,6 +361,75 @@ def main(argv=None):
         write_csv(out / "strong_segregation.csv", [_flat(r) for r in results])
         (out / "strong_segregation.md").write_text(table(results) + "\n")
         print(table(results))
+
+
+def coarsening(case: Case, t_end: float, h=None, comm=MPI.COMM_WORLD, shots=80, **time_kw):
+    """The multi-domain coarsening from ψ₀ = 0: ψ at ``shots`` log-spaced times and the
+    number of domains after every accepted step."""
+    counts = []
+
+    def count(sim, rec):
+        _, u = sim.gather(sim.formulation.unknown)
+        counts.append((sim.t, domains(u)))
+
+    times = tuple(float(t) for t in np.geomspace(1e-2, t_end, shots))
+    res, prof, snaps = run(case, "zero", t_end, h, comm, snapshots=times, on_step=count, **time_kw)
+    return res, prof, snaps, np.array(counts)
+
+
+def figure(out: Path, t_end: float, comm=MPI.COMM_WORLD, log=print):
+    """docs/figures/strong_coarsening.png: ψ(x, t) (space–time, log t), profiles at
+    log-spaced times, and the number of domains against t — for the case's mesh and
+    tolerances, for h/2 and for tolerances / 4 (the solver-artefact check)."""
+    case = BY_NAME["a0.5"]
+    base = Time()
+    variants = [
+        (f"h = {case.h:g}, tol = {base.tol:g}, rtol = {base.rtol:g}", {}),
+        (f"h = {case.h / 2:g}", {"h": case.h / 2}),
+        ("tol, rtol / 4", {"tol": base.tol / 4, "rtol": base.rtol / 4}),
+    ]
+    runs = []
+    for label, kw in variants:
+        res, prof, snaps, counts = coarsening(case, t_end, comm=comm, **kw)
+        log(f"{label}: {_brief(res)}")
+        runs.append((label, res, snaps, counts))
+    if comm.rank != 0:
+        return runs
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    label, res, snaps, counts = runs[0]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
+    t = np.array([s[0] for s in snaps])
+    x = snaps[0][1]
+    psi = np.array([np.tanh(s[2]) if res.formulation == "entropy" else s[2] for s in snaps])
+    ax = axes[0]
+    mesh = ax.pcolormesh(x, t, psi, cmap="RdBu_r", vmin=-1, vmax=1, shading="nearest")
+    ax.set_yscale("log")
+    ax.set_xlabel("x")
+    ax.set_ylabel("t")
+    ax.set_title(f"ψ(x, t), a = {case.a:g}, R = {case.R:g}, b = {case.b:g}, ψ₀ = 0")
+    fig.colorbar(mesh, ax=ax, label="ψ")
+    ax = axes[1]
+    picks = np.unique(np.round(np.linspace(0, len(t) - 1, 7)).astype(int))
+    for i, color in zip(picks, plt.cm.viridis(np.linspace(0, 0.9, len(picks)))):
+        ax.plot(x, psi[i], color=color, label=f"t = {t[i]:.3g}")
+    ax.set_xlabel("x")
+    ax.set_ylabel("ψ")
+    ax.legend(fontsize=8)
+    ax.set_title("profiles at log-spaced times")
+    ax = axes[2]
+    for (lab, _, _, c), style in zip(runs, ("-", "--", ":")):
+        ax.step(c[:, 0], c[:, 1], style, where="post", label=lab)
+    ax.set_xscale("log")
+    ax.set_xlabel("t")
+    ax.set_ylabel("number of domains")
+    ax.legend(fontsize=8)
+    ax.set_title("coarsening (three discretisations)")
+    fig.savefig(out, dpi=110)
+    return runs
 
 
 def _flat(r: Result) -> dict:

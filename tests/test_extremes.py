@@ -222,3 +222,77 @@ def test_saturating_run_stops_with_the_reason_and_keeps_its_state(tmp_path):
     series = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     assert 0 < state["t"] < 5.0 and state["t"] == pytest.approx(series["t"][-1])
     assert series["psi_max"].max() < 1 and series["psi_min"].min() > -1
+
+
+# ------------------------------------------------- strong segregation (issue 15, item 5)
+import strong_segregation as strong  # noqa: E402
+
+# ∫ψ (the residual's quadrature of tanh w) is restored to rounding after every step
+STRONG_MASS_TOL = 1e-12
+# the entropy form's discrete energy law holds up to the spatial discretisation error:
+# no accepted step may raise F by more than this share of its total decrease
+# (measured on the meshes of strong.CASES: docs/stability.md, "Strong segregation")
+STRONG_ENERGY_TOL = ENERGY_TOL_PLACEHOLDER
+
+
+def strong_params():
+    for case in strong.CASES:
+        for start in strong.STARTS:
+            yield pytest.param(
+                case, start, id=f"{case.name}-{start}", marks=[pytest.mark.extreme, pytest.mark.slow]
+            )
+
+
+def check_strong(res, t_end):
+    assert res.status == "ran", res.status
+    assert res.t == t_end and res.finite
+    assert res.mass_drift <= STRONG_MASS_TOL, res.mass_drift
+    assert res.energy_end < res.energy_start
+    assert res.max_rise_rel <= STRONG_ENERGY_TOL, (res.energy_rises, res.max_rise_rel)
+
+
+@pytest.mark.parametrize("case, start", list(strong_params()))
+def test_strong_segregation_runs_to_2e4(case, start, comm):
+    """Each coverage case, from ψ₀ = 0 and from noise, on its mesh: to t = 2·10⁴
+    without refusal, ∫ψ conserved, F non-increasing within the discretisation
+    tolerance, no NaN."""
+    res, _, _ = strong.run(case, start, strong.T_END, comm=comm)
+    check_strong(res, strong.T_END)
+    assert res.formulation == "entropy" or case.name == "a0.2"
+
+
+@pytest.mark.extreme
+def test_strong_drive_runs_where_the_psi_form_stopped(comm):
+    """The fast subset: a = 0.5, R = 4 from noise, the case the ψ form stops on at
+    t ≈ 0.3 (test_saturating_run_stops_with_the_reason_and_keeps_its_state), to
+    t = 200 under "auto"."""
+    res, _, _ = strong.run(strong.BY_NAME["a0.5"], "noise", 200.0, comm=comm)
+    check_strong(res, 200.0)
+    assert res.formulation == "entropy" and res.log10_gap < -8
+
+
+@pytest.mark.extreme
+def test_saturating_run_under_auto_exits_0_and_writes_w(tmp_path):
+    """The scene of test_saturating_run_stops_with_the_reason_and_keeps_its_state
+    without a formulation (the default "auto"): `fem-drum run` exits 0, says it chose
+    the entropy form and why, and writes ψ, μ and w."""
+    import subprocess
+
+    from fem_drum.runfolder import read_fields
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(
+        "[domain]\nR = 4.0\nh = 0.2\n[model]\na = 0.5\nb = 0.9\n[initial]\nseed = 1\n"
+        "[time]\ndt = 0.01\nt_end = 5.0\nadaptive = true\n"
+    )
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "formulation entropy (auto:" in proc.stdout + proc.stderr
+    times, _, fields = read_fields(out)
+    assert list(fields) == ["psi", "mu", "w"] and times[-1] == 5.0

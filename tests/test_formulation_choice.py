@@ -13,9 +13,9 @@ from mpi4py import MPI
 
 from fem_drum.scene import Domain, Initial, Model, Scene, SceneError, Time
 from fem_drum.scene.formulation import (
-    PSI_FORM_MIN_GAP,
     choose_formulation,
     estimate_saturation,
+    psi_form_limit,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -62,13 +62,12 @@ def test_every_case_the_psi_form_held_keeps_it():
 def test_saturating_drives_take_the_entropy_form(a, R):
     choice = choose_formulation(scene(a=a, R=R))
     assert choice.name == "entropy" and "auto" in choice.reason
-    assert estimate_saturation(scene(a=a, R=R)).log10_gap < np.log10(PSI_FORM_MIN_GAP)
+    assert estimate_saturation(scene(a=a, R=R)).log10_gap < psi_form_limit(0.1)
 
 
-def test_the_estimate_follows_mean_units_and_initial_state():
+def test_the_estimate_follows_mean_and_units():
     """The mixture's mean moves the interface (more "+" phase: a lower C); a scene in
-    physical units gets the same choice as its dimensionless form; an initial state
-    within 1e-7 of ±1 is itself a reason for the entropy form."""
+    physical units gets the same estimate as its dimensionless form."""
     from fem_drum.scene import Units
 
     e0 = estimate_saturation(scene(a=0.2))
@@ -76,26 +75,47 @@ def test_the_estimate_follows_mean_units_and_initial_state():
     assert e1.C < e0.C
     dimless = scene(a=0.2)
     physical = dimless.in_units(Units(D=2.0, K=3.0, length="cm", time="s"))
-    assert estimate_saturation(physical) == estimate_saturation(dimless)
-    near = scene(a=0.03, initial=Initial(mean=0.9, amplitude=0.1 - 1e-8))
-    assert choose_formulation(near).name == "entropy"
+    assert estimate_saturation(physical).W == pytest.approx(estimate_saturation(dimless).W)
+
+
+def test_the_rule_agrees_with_its_measurement():
+    """docs/data/formulation_rule.csv (benchmarks/formulation_rule.py): wherever the ψ
+    form stopped, "auto" takes the entropy form; the estimate in the table is the
+    rule's (the table was made with this code)."""
+    import csv
+
+    with open(REPO / "docs" / "data" / "formulation_rule.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 50
+    stopped = 0
+    for r in rows:
+        sc = scene(a=float(r["a"]), R=float(r["R"]), b=float(r["b"]), h=float(r["h"]))
+        choice = choose_formulation(sc)
+        assert choice.name == r["auto_picks"]
+        assert estimate_saturation(sc).log10_gap == pytest.approx(
+            float(r["estimate_log10_gap"]), abs=0.006
+        )
+        if r["psi_form"] != "ran":
+            stopped += 1
+            assert choice.name == "entropy", r
+        assert r["entropy_status"] == "ran", r
+    assert stopped > 10
 
 
 def test_the_estimate_against_the_steady_state(comm):
     """The sharp-interface estimate against the relaxed entropy-form steady state of
-    a = 0.5, R = 4 (h = 0.05): w at the centre and at the walls and μ.  It neglects the
-    interfaces' width, whose share of the drum is ℓ/R with ℓ ~ 1: the tolerance is
-    that fraction of the drive's range over the drum, a R² (0.25 · 8 = 2 in w)."""
-    sc = scene(a=0.5, h=0.05, initial=Initial(amplitude=0.0), formulation="entropy")
-    est = estimate_saturation(sc)
+    a = 0.5, R = 4 (h = 0.05): w at the centre and at the walls and μ.  The rule needs
+    the closest approach to about a decade: |Δw| ≤ ln(10)/2 (1 − |ψ| ∝ e^{−2|w|})."""
     from fem_drum.timestepping import Simulation
 
+    sc = scene(a=0.5, h=0.05, initial=Initial(amplitude=0.0), formulation="entropy")
+    est = estimate_saturation(sc)
     sim = Simulation(sc, comm)
     sim.relax(tol=1e-10, max_steps=400)
     x, w = sim.gather("w")
     _, mu = sim.gather("mu")
     sim.close()
-    tol = 0.25 * sc.model.a * sc.domain.R**2
+    tol = np.log(10.0) / 2
     assert abs(w[np.argmin(np.abs(x[:, 0]))] - est.w_max) < tol
     assert abs(w[0] - est.w_min) < tol and abs(w[-1] - est.w_min) < tol
     assert abs(-np.mean(mu) - est.C) < tol

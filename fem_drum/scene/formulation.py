@@ -22,13 +22,22 @@ Checked against the static problem solved in w (issue 15's FD solve): a = 0.5, R
 gives C = 6, W = 10.9 (1 − ψ(0) ≈ 7e-10; the FD solve 1e-9) and −6.9 at the wall
 (2e-6; 1e-6); a = 0.03, R = 16: 1.5e-9 (2e-9); R = 32: W = 39.3 (w(0) ≈ 39).  In weak
 segregation (|ψ| well below 1) it over-states the saturation, which errs on the safe
-side.  The initial state's own closest approach (|mean| + amplitude) is taken too.
+side.  The initial state does not enter (the stress suite's initial values within 1e-3
+of ±1 hold in the ψ form: benchmarks/extremes.py, amp0.999).
 
-The rule: the ψ form when the estimate is at least :data:`PSI_FORM_MIN_GAP` and the
-mesh resolves the saturated interfaces, h·W ≤ :data:`PSI_FORM_MAX_HW`; the entropy form
-otherwise.  Both limits are measured (docs/stability.md, "Choosing the formulation").
-The choice is made once, recorded in the run folder (run.json, the checkpoint) and
-kept by a restart.
+The rule: the ψ form when the estimate's log10(1 − |ψ|) is at least
+
+    T(h) = −3 + 2 log10(max(h/p, 0.25) / 0.25)      (h the mesh size, p the degree),
+
+the entropy form otherwise.  Measured (benchmarks/formulation_rule.py, 1D, from noise
+to t = 2·10⁴; the table in docs/stability.md, "Choosing the formulation"): the ψ form
+stopped ("ψ reached ±1 to double precision") for estimates at or below −6.6 (h = 0.05),
+−4.8 (h = 0.1), −4.0 (h = 0.2; none at h = 0.25 down to −4.0), −3.1 (h = 0.5) and
+−2.2 (h = 1 and 2) — a mesh that under-resolves the saturated interfaces overshoots
+towards ±1 in ψ, hence the coarse-mesh term — and T stays at least 0.4 decades above
+each of those.  Below −3 the entropy form took fewer steps and was about as fast or
+faster; above it the ψ form was up to 2× faster.  The choice is made once, recorded in
+the run folder (run.json, the checkpoint) and kept by a restart.
 """
 
 from __future__ import annotations
@@ -38,10 +47,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# the ψ form where the estimated steady-state 1 − |ψ| is at least this (measured)
-PSI_FORM_MIN_GAP = 1e-6
-# ... and the mesh resolves the interfaces of the saturated state: h·W at most this
-PSI_FORM_MAX_HW = 1.0
+# the ψ form where the estimated steady-state log10(1 − |ψ|) is at least this (measured)
+PSI_FORM_MIN_LOG10_GAP = -3.0
+# ... on meshes up to this node spacing; on coarser ones the limit rises by
+PSI_FORM_FINE_SPACING = 0.25
+# ... this many decades per decade of node spacing
+PSI_FORM_COARSE_SLOPE = 2.0
 # points of the radial interval the estimate is evaluated at
 _POINTS = 4001
 
@@ -53,7 +64,6 @@ class SaturationEstimate:
     C: float  # the static constant (−μ of the steady state)
     w_max: float  # w ≈ s(1, x) − C, largest over the "+" phase (≤ 0: no "+" phase)
     w_min: float  # w ≈ s(−1, x) − C, smallest over the "−" phase
-    initial_gap: float  # 1 − max|ψ₀| bound from the initial mixture
 
     @property
     def W(self) -> float:
@@ -61,11 +71,8 @@ class SaturationEstimate:
 
     @property
     def log10_gap(self) -> float:
-        """log10 of the estimated closest approach 1 − |ψ| (steady state and start)."""
-        steady = _log10_gap_of(self.W)
-        if self.initial_gap < 1:
-            return min(steady, math.log10(self.initial_gap))
-        return steady
+        """log10 of the estimated closest approach 1 − |ψ|."""
+        return _log10_gap_of(self.W)
 
 
 @dataclass(frozen=True)
@@ -104,13 +111,6 @@ def _scene_mean(scene) -> float:
     return float(np.mean(init.evaluate(pts, d)))
 
 
-def _initial_gap(scene) -> float:
-    init = scene.initial
-    if init.function is not None:
-        return 1.0  # its values are only known on the mesh; the steady estimate decides
-    return 1.0 - (abs(init.mean) + init.amplitude)
-
-
 def estimate_saturation(scene) -> SaturationEstimate:
     """The sharp-interface estimate of the steady state's saturation (module docstring);
     ``scene`` in any units (it is made dimensionless first)."""
@@ -144,7 +144,15 @@ def estimate_saturation(scene) -> SaturationEstimate:
     w_minus = s(-1.0) - C
     w_max = float(np.max(w_plus[is_plus])) if np.any(is_plus) else 0.0
     w_min = float(np.min(w_minus[~is_plus])) if np.any(~is_plus) else 0.0
-    return SaturationEstimate(C, w_max, w_min, _initial_gap(scene))
+    return SaturationEstimate(C, w_max, w_min)
+
+
+def psi_form_limit(h: float, degree: int = 1) -> float:
+    """T(h): the least estimated log10(1 − |ψ|) the ψ form is used for."""
+    spacing = max(h / degree, PSI_FORM_FINE_SPACING)
+    return PSI_FORM_MIN_LOG10_GAP + PSI_FORM_COARSE_SLOPE * math.log10(
+        spacing / PSI_FORM_FINE_SPACING
+    )
 
 
 def choose_formulation(scene) -> FormulationChoice:
@@ -153,24 +161,21 @@ def choose_formulation(scene) -> FormulationChoice:
     requested = scene.model.formulation
     if requested != "auto":
         return FormulationChoice(requested, requested, "as the scene sets")
+    scene = scene.dimensionless()
     est = estimate_saturation(scene)
-    h = scene.dimensionless().domain.h
+    limit = psi_form_limit(scene.domain.h, scene.domain.degree)
     gap = est.log10_gap
     where = (
-        f"sharp-interface estimate of the steady state: μ ≈ {-est.C:.3g}, "
+        f"sharp-interface estimate of the steady state: μ ≈ {-est.C + 0.0:.3g}, "
         f"w ∈ [{est.w_min:.3g}, {est.w_max:.3g}], 1 − |ψ| ≈ 1e{gap:.1f}"
     )
-    if gap < math.log10(PSI_FORM_MIN_GAP):
-        return FormulationChoice("entropy", requested, f"auto: {where} < {PSI_FORM_MIN_GAP:g}", est)
-    if h is not None and h * est.W > PSI_FORM_MAX_HW:
+    if gap < limit:
         return FormulationChoice(
-            "entropy",
-            requested,
-            f"auto: {where}; h·|w| = {h * est.W:.3g} > {PSI_FORM_MAX_HW:g} under-resolves "
-            "the saturated interfaces in ψ",
-            est,
+            "entropy", requested, f"auto: {where}, below the ψ form's 1e{limit:.1f}", est
         )
-    return FormulationChoice("artanh", requested, f"auto: {where} ≥ {PSI_FORM_MIN_GAP:g}", est)
+    return FormulationChoice(
+        "artanh", requested, f"auto: {where}, within the ψ form's 1e{limit:.1f}", est
+    )
 
 
 def resolved(scene, name: str):
