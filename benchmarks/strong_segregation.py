@@ -11,13 +11,13 @@ max|∫ψ − ∫ψ₀|/|Ω| (∫ψ the residual's quadrature of tanh w), the fr
 start and the end, the accepted steps that raised it beyond Newton's resolution and
 the largest such rise relative to the energy's total decrease, the closest approach
 to ±1 over the run (log10(1 − |ψ|), from the unknown), the number of domains at the
-end (S-rich domains: maximal runs of ψ > 0; the single-core steady state has one) and
+end (S-rich domains: maximal runs of ψ > 0 reaching 0.5; the single-core steady state
+has one) and
 where the interfaces (zeros of ψ) are.
 
 The mesh each case needs (``--mesh``): from h = 0.1, halve until the end state from
 ψ₀ = 0 changes by less than the tolerance: the same number of domains, interfaces
-moved by at most MESH_TOL_X, and the extreme values of w by at most MESH_TOL_W
-relative.
+moved by at most MESH_TOL_X and ψ at the coarse nodes by at most MESH_TOL_PSI.
 
     python3 benchmarks/strong_segregation.py --mesh --out out/strong      # mesh study
     python3 benchmarks/strong_segregation.py --out out/strong             # the table
@@ -59,7 +59,8 @@ class Case:
 # fmt: off
 CASES = [
     Case("a0.2", 0.2, 4.0), Case("a0.5", 0.5, 4.0), Case("a1.0", 1.0, 4.0),
-    Case("R16", 0.03, 16.0), Case("R32", 0.03, 32.0), Case("R64", 0.03, 64.0),
+    Case("R16", 0.03, 16.0, h=0.05), Case("R32", 0.03, 32.0, h=0.025),
+    Case("R64", 0.03, 64.0, h=0.025),
     Case("b0.5", 0.5, 4.0, 0.5), Case("b1.5", 0.5, 4.0, 1.5), Case("b3", 0.5, 4.0, 3.0),
 ]
 # fmt: on
@@ -67,7 +68,7 @@ BY_NAME = {c.name: c for c in CASES}  # b = 0.9 at a = 0.5, R = 4 is "a0.5"
 STARTS = ("zero", "noise")
 T_END = 2e4
 MESH_TOL_X = 0.05  # interfaces may move by this much between h and h/2
-MESH_TOL_W = 0.01  # and max w, min w by this much (relative)
+MESH_TOL_PSI = 0.05  # and ψ at the coarse mesh's nodes by this much
 
 
 def scene(case: Case, start: str, t_end: float = T_END, h: float | None = None, **time_kw):
@@ -83,11 +84,16 @@ def scene(case: Case, start: str, t_end: float = T_END, h: float | None = None, 
     )
 
 
-def domains(values: np.ndarray) -> int:
-    """The number of S-rich domains: maximal runs of ψ > 0 (the single-core steady
-    state has one, flanked by the G-rich walls)."""
-    pos = np.asarray(values) > 0
-    return int(np.count_nonzero(pos[1:] & ~pos[:-1]) + (1 if pos.size and pos[0] else 0))
+def domains(values: np.ndarray, level: float = 0.5) -> int:
+    """The number of S-rich domains: maximal runs of ψ > 0 that reach ψ > ``level``
+    (the single-core steady state has one, flanked by the G-rich walls; the weak
+    early bumps of the linear growth are not counted).  ``values``: ψ or w at the
+    sorted nodes (the same signs; w's level is artanh of ψ's)."""
+    v = np.asarray(values)
+    pos = v > 0
+    starts = np.flatnonzero(pos & ~np.concatenate(([False], pos[:-1])))
+    ends = np.flatnonzero(pos & ~np.concatenate((pos[1:], [False])))
+    return int(sum(np.max(v[a : b + 1]) > level for a, b in zip(starts, ends)))
 
 
 def interfaces(x: np.ndarray, values: np.ndarray) -> list[float]:
@@ -200,35 +206,38 @@ def run(
     return res, profile, shots
 
 
-def end_state_change(coarse: Result, fine: Result) -> tuple[bool, str]:
-    """Whether the end state changed by less than the mesh tolerance, and how much."""
-    if coarse.domains_end != fine.domains_end:
-        return False, f"domains {coarse.domains_end} → {fine.domains_end}"
-    dx = max((abs(p - q) for p, q in zip(coarse.interfaces_end, fine.interfaces_end)), default=0.0)
-    dw = max(
-        abs(coarse.w_max - fine.w_max) / abs(fine.w_max),
-        abs(coarse.w_min - fine.w_min) / abs(fine.w_min),
+def end_state_change(coarse, fine) -> tuple[bool, str]:
+    """Whether the end state (Result, profile) changed by less than the mesh tolerance
+    between h and h/2: the same number of domains, interfaces within MESH_TOL_X and ψ
+    at the coarse nodes within MESH_TOL_PSI.  (Not w in the saturated regions: the step
+    controller measures ψ, and there w at t = 2·10⁴ depends on its tolerance.)"""
+    (rc, pc), (rf, pf) = coarse, fine
+    if rc.domains_end != rf.domains_end or len(rc.interfaces_end) != len(rf.interfaces_end):
+        return False, f"domains {rc.domains_end} → {rf.domains_end}"
+    dx = max(
+        (abs(p - q) for p, q in zip(rc.interfaces_end, rf.interfaces_end)),
+        default=0.0,
     )
-    ok = dx <= MESH_TOL_X and dw <= MESH_TOL_W
-    return ok, f"interfaces moved ≤ {dx:.3g}, extreme w changed ≤ {dw:.2g} (relative)"
+    dpsi = float(np.max(np.abs(np.interp(pc["x"], pf["x"], pf["psi"]) - pc["psi"])))
+    ok = dx <= MESH_TOL_X and dpsi <= MESH_TOL_PSI
+    return ok, f"interfaces moved ≤ {dx:.2g}, max |Δψ| = {dpsi:.2g}"
 
 
 def mesh_study(case: Case, t_end=T_END, h0=0.1, h_min=0.00625, comm=MPI.COMM_WORLD, log=print):
     """Halve h from h0 until the end state from ψ₀ = 0 changes by less than the
     tolerance; returns (h, list of (h, Result, verdict))."""
     h, rows = h0, []
-    prev, _, _ = run(case, "zero", t_end, h, comm)
-    rows.append((h, prev, ""))
-    log(f"{case.name}: h = {h:g}: {_brief(prev)}")
+    prev = run(case, "zero", t_end, h, comm)[:2]
+    rows.append((h, prev[0], ""))
+    log(f"{case.name}: h = {h:g}: {_brief(prev[0])}")
     while h / 2 >= h_min:
-        res, _, _ = run(case, "zero", t_end, h / 2, comm)
-        ok, how = (
-            end_state_change(prev, res)
-            if res.status == "ran" == prev.status
-            else (False, "a run stopped")
-        )
-        rows.append((h / 2, res, how))
-        log(f"{case.name}: h = {h / 2:g}: {_brief(res)}; {how}")
+        res = run(case, "zero", t_end, h / 2, comm)[:2]
+        if res[0].status == "ran" == prev[0].status:
+            ok, how = end_state_change(prev, res)
+        else:
+            ok, how = False, "a run stopped"
+        rows.append((h / 2, res[0], how))
+        log(f"{case.name}: h = {h / 2:g}: {_brief(res[0])}; {how}")
         if ok:
             return h, rows
         h, prev = h / 2, res
@@ -357,23 +366,26 @@ def main(argv=None):
             res, _, _ = run(case, start, args.t_end, args.h, comm)
             say(_brief(res))
             results.append(res)
-    if comm.rank == 0:
-        write_csv(out / "strong_segregation.csv", [_flat(r) for r in results])
-        (out / "strong_segregation.md").write_text(table(results) + "\n")
-        print(table(results))
+            if comm.rank == 0:  # after every run: a long sweep keeps what it has
+                write_csv(out / "strong_segregation.csv", [_flat(r) for r in results])
+                (out / "strong_segregation.md").write_text(table(results) + "\n")
+    say(table(results))
 
 
-def coarsening(case: Case, t_end: float, h=None, comm=MPI.COMM_WORLD, shots=80, **time_kw):
+def coarsening(
+    case: Case, t_end: float, h=None, comm=MPI.COMM_WORLD, shots=80, start="zero", **time_kw
+):
     """The multi-domain coarsening from ψ₀ = 0: ψ at ``shots`` log-spaced times and the
     number of domains after every accepted step."""
     counts = []
 
     def count(sim, rec):
         _, u = sim.gather(sim.formulation.unknown)
-        counts.append((sim.t, domains(u)))
+        level = float(np.arctanh(0.5)) if sim.formulation.unknown == "w" else 0.5
+        counts.append((sim.t, domains(u, level)))
 
     times = tuple(float(t) for t in np.geomspace(1e-2, t_end, shots))
-    res, prof, snaps = run(case, "zero", t_end, h, comm, snapshots=times, on_step=count, **time_kw)
+    res, prof, snaps = run(case, start, t_end, h, comm, snapshots=times, on_step=count, **time_kw)
     return res, prof, snaps, np.array(counts)
 
 
@@ -387,6 +399,7 @@ def figure(out: Path, t_end: float, comm=MPI.COMM_WORLD, log=print):
         (f"h = {case.h:g}, tol = {base.tol:g}, rtol = {base.rtol:g}", {}),
         (f"h = {case.h / 2:g}", {"h": case.h / 2}),
         ("tol, rtol / 4", {"tol": base.tol / 4, "rtol": base.rtol / 4}),
+        ("from noise 0.05", {"start": "noise"}),
     ]
     runs = []
     for label, kw in variants:
@@ -421,13 +434,13 @@ def figure(out: Path, t_end: float, comm=MPI.COMM_WORLD, log=print):
     ax.legend(fontsize=8)
     ax.set_title("profiles at log-spaced times")
     ax = axes[2]
-    for (lab, _, _, c), style in zip(runs, ("-", "--", ":")):
+    for (lab, _, _, c), style in zip(runs, ("-", "--", ":", "-.")):
         ax.step(c[:, 0], c[:, 1], style, where="post", label=lab)
     ax.set_xscale("log")
     ax.set_xlabel("t")
-    ax.set_ylabel("number of domains")
+    ax.set_ylabel("S-rich domains (runs of ψ > 0 reaching 0.5)")
     ax.legend(fontsize=8)
-    ax.set_title("coarsening (three discretisations)")
+    ax.set_title("coarsening: three discretisations of ψ₀ = 0, and noise")
     fig.savefig(out, dpi=110)
     return runs
 
