@@ -22,6 +22,7 @@ per module:
     toml_io.py   TOML reading and writing, --set overrides
     scene.py     Scene: the sections together
     restart.py   what a restart may change (check_restart)
+    formulation.py  model.formulation = "auto": the saturation estimate and the choice
 """
 
 from fem_drum.scene.errors import SceneError
