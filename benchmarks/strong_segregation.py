@@ -440,7 +440,7 @@ def figure(out: Path, t_end: float, comm=MPI.COMM_WORLD, log=print):
     ax.set_xlabel("t")
     ax.set_ylabel("S-rich domains (runs of ψ > 0 reaching 0.5)")
     ax.legend(fontsize=8)
-    ax.set_title("coarsening: three discretisations of ψ₀ = 0, and noise")
+    ax.set_title("coarsening: ψ₀ = 0 (3 discretisations), noise")
     fig.savefig(out, dpi=110)
     return runs
 

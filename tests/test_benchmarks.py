@@ -40,3 +40,53 @@ def test_work_precision_tiny(tmp_path):
     assert all(0 < float(r["error"]) < 0.1 for r in rows)
     table = (out / "work_precision.md").read_text()
     assert "FD / FEM" in table
+
+
+def test_strong_segregation_and_rule_scripts_tiny(tmp_path):
+    """benchmarks/strong_segregation.py (one case, a short time) and
+    benchmarks/formulation_rule.py (one scene) write their tables."""
+    out = tmp_path / "strong"
+    subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "benchmarks" / "strong_segregation.py"),
+            "--only",
+            "a0.5",
+            "--t-end",
+            "5",
+            "--out",
+            str(out),
+        ],
+        check=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    with open(out / "strong_segregation.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["start"] for r in rows] == ["zero", "noise"]
+    assert all(r["status"] == "ran" and r["formulation"] == "entropy" for r in rows)
+    table = tmp_path / "rule.csv"
+    subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "benchmarks" / "formulation_rule.py"),
+            "--case",
+            "0.5",
+            "4",
+            "0.9",
+            "0.1",
+            "--t-end",
+            "5",
+            "--csv",
+            str(table),
+        ],
+        check=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    with open(table) as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert row["auto_picks"] == "entropy" and row["entropy_status"] == "ran"
+    assert row["psi_form"].startswith("stopped")
