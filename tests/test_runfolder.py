@@ -101,6 +101,7 @@ def test_checkpoint_round_trip_through_the_public_methods(comm, shared_tmp):
         "dt",
         "adaptive",
         "steps",
+        "formulation",  # what "auto" resolved to: a restart keeps it (issue 15)
         "rejected",
         "ranks",
         "format",
@@ -108,6 +109,7 @@ def test_checkpoint_round_trip_through_the_public_methods(comm, shared_tmp):
         "files",
     ]
     assert state["steps"] == 7 and state["ranks"] == comm.size
+    assert state["formulation"] == "artanh"
     assert state["fields"] == ["psi", "mu", "psi_prev"] and "data.0" in state["files"]
     msh, state, load = read_checkpoint(path, comm)
     other = Simulation(scene, comm, mesh=msh)
