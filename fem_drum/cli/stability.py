@@ -56,7 +56,10 @@ def run(args) -> int:
     modes = stability.periodic_modes(problem, L, d.k_cut) if L and d.k_cut > 0 else None
     out = prepare_folder(args.out, comm)
     write_columns(out / "dispersion.csv", {"k": d.k, "sigma": d.sigma}, comm)
-    write_columns(out / "profile.csv", {"x": d.x, "psi_s": d.psi_s, "phi": d.phi}, comm)
+    profile = {"x": d.x, "psi_s": d.psi_s, "phi": d.phi}
+    if d.unknown != "psi":  # the unknown itself (ψ_s rounds to ±1 in saturated cores)
+        profile = {"x": d.x, "psi_s": d.psi_s, f"{d.unknown}_s": d.unknown_s, "phi": d.phi}
+    write_columns(out / "profile.csv", profile, comm)
     if comm.rank == 0:
         from fem_drum import viz
 

@@ -70,18 +70,21 @@ def phase_diagram(
     comm: MPI.Comm = MPI.COMM_WORLD,
     points: int = 16,
     progress=None,
+    unknown: str | None = None,
 ) -> PhaseDiagram:
     """Classify every (a, b) of the grid at the scene's drum (R, mesh, c/d/e, mean).
 
     For each b the steady state is continued in a (ascending), each point starting
-    Newton from its neighbour; a point where none is found (saturation: 1 − |ψ_s|
-    below what double precision resolves) is marked "no steady state found".
+    Newton from its neighbour; a point where none is found is marked "no steady state
+    found" — with the ψ unknown, saturated states (1 − |ψ_s| below what double
+    precision resolves); ``unknown = "w"`` (or the scene's ``model.formulation =
+    "entropy"``) solves in w = artanh ψ, which carries them.
     ``points`` wavenumbers sample the unstable band before k* is refined;
     ``progress(i, n)`` is called after each b row.
     """
     a_values = np.sort(np.asarray(a_values, dtype=float))
     b_values = np.asarray(b_values, dtype=float)
-    prob = RadialStability(scene, comm)
+    prob = RadialStability(scene, comm, unknown=unknown)
     shape = (b_values.size, a_values.size)
     out = {n: np.full(shape, np.nan) for n in _DIAGRAM_FIELDS}
     regime = np.zeros(shape, dtype=int)
@@ -90,13 +93,13 @@ def phase_diagram(
         for j, a in enumerate(a_values):
             prob.set_parameters(a=a, b=b)
             try:
-                state = prob.steady_state(guess=guess)
+                state = prob.steady_state(guess_unknown=guess)
             except SteadyStateError:
                 regime[i, j] = REGIMES.index("no steady state found")
                 guess = None
                 continue
             prob.stabilise()
-            guess = state.psi.x.array.copy()
+            guess = state.unknown.x.array.copy()
             d = prob.dispersion(points=points)
             regime[i, j] = REGIMES.index(d.regime)
             out["sigma_star"][i, j] = d.sigma_star if d.k_cut > 0 else np.nan
@@ -110,24 +113,26 @@ def phase_diagram(
     return PhaseDiagram(a=a_values, b=b_values, R=prob.domain.R, regime=regime, **out)
 
 
-def critical_drives(scene: Scene, b: float, a_values, comm: MPI.Comm = MPI.COMM_WORLD):
+def critical_drives(
+    scene: Scene, b: float, a_values, comm: MPI.Comm = MPI.COMM_WORLD, unknown: str | None = None
+):
     """The drives a_c at contrast b where axial bands appear or disappear: the roots of
     λ₀(a) = λ_min(f″(ψ_s) − ∂²ₓ) along the radially stable branch, bracketed by sign
     changes on ``a_values`` (up to the first a without a steady state), refined to
     1e-7 by Brent's method (each evaluation a Newton solve from the nearest state)."""
     from scipy.optimize import brentq
 
-    prob = RadialStability(scene, comm)
+    prob = RadialStability(scene, comm, unknown=unknown)
     a_values = np.sort(np.asarray(a_values, dtype=float))
     lam, states, guess = [], [], None
     for a in a_values:
         prob.set_parameters(a=a, b=b)
         try:
-            prob.steady_state(guess=guess)
+            prob.steady_state(guess_unknown=guess)
         except SteadyStateError:
             break
         prob.stabilise()
-        guess = prob.psi.x.array.copy()
+        guess = prob.u.x.array.copy()
         states.append(guess)
         lam.append(prob.lambda0())
     lam = np.array(lam)
@@ -136,7 +141,7 @@ def critical_drives(scene: Scene, b: float, a_values, comm: MPI.Comm = MPI.COMM_
 
         def f(a, j=j):
             prob.set_parameters(a=a, b=b)
-            prob.steady_state(guess=states[j])
+            prob.steady_state(guess_unknown=states[j])
             prob.stabilise()
             return prob.lambda0()
 

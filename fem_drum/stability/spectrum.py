@@ -20,6 +20,21 @@ number of negative eigenvalues of A_k.  Hence
   - as k → 0, σ_max(k)/k² → −⟨M_s⟩ dμ_s/d(mean) (the long-wave mode only moves mass
     along the axis); with a radially stable ψ_s, axial bands form iff dμ_s/d(mean) < 0.
 The paper's necessary condition b + a q − 1/(1 − ψ_s²) > 0 somewhere is F > 0.
+
+In the entropy variable (the steady state in w_s, :class:`SteadySolver` with
+``unknown = "w"``) f″(ψ_s) = cosh² w_s − s′ reaches 1e34 in a saturated core and
+M_s = sech² w_s 1e-34, so the perturbation is written in w as well, φ = sech² w_s η:
+the linearisation of the entropy formulation's time step about w_s,
+
+    σ ∫ S η v = −∫ M̄ ν′v′ − k² ∫ M̄ ν v,
+    ∫ ν z = ∫ (1 − s′ S) η z + ∫ (Sη)′ z′ + k² ∫ S η z,      S = sech² w_s,
+
+(M̄ the formulation's mobility: the exact cell mean of S for 1D P1; (Sη)′ UFL's
+derivative of the formulation's ∇ψ), every coefficient O(1) or O(S).  The v rows, all
+of whose entries carry S, are scaled by ∫φᵢ/∫ S φᵢ (in A and B alike: the same
+pencil), so that no pivot is of size 1e-34.  λ₀ is that of H_w η = λ S η, the same
+operator (H(Sη) = H_w η).  Mass-conserving k = 0 modes have ∫ S η = 0.  The
+eigenfunctions returned are η, directions of w.
 """
 
 from __future__ import annotations
@@ -35,6 +50,7 @@ from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from fem_drum.formulations.entropy import sech2
 from fem_drum.scene import Scene
 from fem_drum.stability.steady import SteadySolver
 
@@ -68,6 +84,10 @@ class Dispersion:
     psi_s: np.ndarray = field(repr=False)
     phi: np.ndarray = field(repr=False)  # eigenfunction at k* (max |φ| = 1), else at k[0]
     regime: str = ""
+    # the unknown of the steady state (w_s in the entropy variable, else ψ_s); φ is then
+    # the eigenfunction in that unknown (η = δw)
+    unknown_s: np.ndarray | None = field(default=None, repr=False)
+    unknown: str = "psi"
 
     @property
     def wavelength(self) -> float:
@@ -90,10 +110,20 @@ class RadialStability(SteadySolver):
     ``EPS_PREFIX`` override the solver's settings.
     """
 
-    def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD, eps_tol: float = 1e-11):
-        super().__init__(scene, comm)
+    def __init__(
+        self,
+        scene: Scene,
+        comm: MPI.Comm = MPI.COMM_WORLD,
+        eps_tol: float = 1e-11,
+        unknown: str | None = None,
+    ):
+        super().__init__(scene, comm, unknown)
         self.eps_tol = eps_tol
-        self._eigen_forms()
+        self._scale = None  # left scaling of the pencil's v rows (entropy variable)
+        if self.entropy:
+            self._eigen_forms_w()
+        else:
+            self._eigen_forms()
 
     # -------------------------------------------------------------- eigenproblems
     def _eigen_forms(self):
@@ -134,6 +164,89 @@ class RadialStability(SteadySolver):
         self._fpp_expr = fem.Expression(self.fpp, X)
         self._M_expr = fem.Expression(M, X)
 
+    def _eigen_forms_w(self):
+        """The pencil in (η, ν), η = δw (see the module docstring)."""
+        el = basix.ufl.element("Lagrange", self.mesh.basix_cell(), self.domain.degree)
+        self.W = fem.functionspace(self.mesh, basix.ufl.mixed_element([el, el]))
+        self._phi_space, self._phi_map = self.W.sub(0).collapse()
+        self.k2 = fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+        form, w_s, x = self.formulation, self.u, self.x
+        eta, nu = ufl.TrialFunctions(self.W)
+        v, z = ufl.TestFunctions(self.W)
+        S = sech2(w_s)
+        M = form.mobility(w_s)
+        self.M = M
+        dx, k2, g = self.dx, self.k2, ufl.grad
+        # the linearised local part (1 − s′ S) η and ∇ψ's derivative (Sη)′, from UFL
+        dlocal = ufl.derivative(form.mu_source(w_s, x), w_s, eta)
+        dgrad = ufl.derivative(form.gradient_psi(w_s), w_s, eta)
+        a = (
+            -M * ufl.inner(g(nu), g(v))
+            - k2 * M * nu * v
+            + nu * z
+            - dlocal * z
+            - ufl.inner(dgrad, g(z))
+            - k2 * S * eta * z
+        ) * dx
+        self._A = fem.form(a)
+        self._B = fem.form(S * eta * v * dx)
+        self.Amat = fpetsc.create_matrix(self._A)
+        self.Bmat = fpetsc.create_matrix(self._B)
+        # the v-row scaling ∫φᵢ / ∫ S φᵢ on W (1 on the ν rows' partner z rows)
+        self._row_forms = (fem.form(S * v * dx), fem.form(v * dx))
+        # H_w η = λ S η on the w space
+        u, zz = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
+        self._H = fem.form(
+            (
+                ufl.derivative(form.mu_source(w_s, x), w_s, u) * zz
+                + ufl.inner(ufl.derivative(form.gradient_psi(w_s), w_s, u), g(zz))
+            )
+            * dx
+        )
+        self.Hmat = fpetsc.create_matrix(self._H)
+        self._HB = fem.form(S * u * zz * dx)
+        self.Mmat = fpetsc.create_matrix(self._HB)
+        self._mob_integral = fem.form(M * dx)
+        self._probe = fem.Function(self._phi_space)
+        self._probe_forms = (fem.form(S * self._probe * dx), fem.form(abs(S * self._probe) * dx))
+        # f″(ψ_s) = cosh² w_s − s′ = (1 − s′ S)/S (finite for |w| < 350)
+        psi = ufl.variable(ufl.tanh(w_s))
+        ds = ufl.diff(self.physics.drive(psi, x), psi)
+        self.fpp = (1 - ds * S) / S
+        X, _ = basix.make_quadrature(basix.CellType.interval, self.qdeg)
+        self._fpp_expr = fem.Expression(self.fpp, X)
+        self._M_expr = fem.Expression(M, X)
+
+    def _assemble_pencil(self, A, B, a_form, b_form, scale_rows: bool):
+        """A, B ← the forms at the current state; in the entropy variable the v rows of
+        both scaled by ∫φᵢ/∫ S φᵢ (``scale_rows``)."""
+        A.zeroEntries()
+        fpetsc.assemble_matrix(A, a_form)
+        A.assemble()
+        if b_form is not None:
+            B.zeroEntries()
+            fpetsc.assemble_matrix(B, b_form)
+            B.assemble()
+        if scale_rows:
+            d = self._row_scaling()
+            A.diagonalScale(L=d)
+            B.diagonalScale(L=d)
+
+    def _row_scaling(self) -> PETSc.Vec:
+        weight, ref = (fpetsc.assemble_vector(f) for f in self._row_forms)
+        for vec in (weight, ref):
+            vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        wt, rf = weight.getArray(readonly=True), ref.getArray(readonly=True)
+        d = np.ones_like(rf)
+        ok = (wt > 0) & (rf > 0)
+        d[ok] = rf[ok] / wt[ok]
+        if self._scale is None:
+            self._scale = weight.duplicate()
+        self._scale.getArray()[:] = d
+        weight.destroy()
+        ref.destroy()
+        return self._scale
+
     def _extreme(self, expr, op) -> float:
         cells = np.arange(self.mesh.topology.index_map(1).size_local, dtype=np.int32)
         vals = expr.eval(self.mesh, cells)
@@ -150,6 +263,11 @@ class RadialStability(SteadySolver):
         """λ_min of H = f″(ψ_s) − ∂²ₓ with ∂ₓ = 0 at the walls (symmetric; the shift
         below min f″ ≤ λ_min makes the nearest eigenvalue the smallest)."""
         self._require_state()
+        if self.entropy:  # H_w η = λ S η: not symmetric in this form
+            self._assemble_pencil(self.Hmat, self.Mmat, self._H, self._HB, False)
+            shift = -self.condition() - 1.0
+            values, _ = self._eig(self.Hmat, self.Mmat, shift, nev=1, space=self.V)
+            return float(values.min())
         self.Hmat.zeroEntries()
         fpetsc.assemble_matrix(self.Hmat, self._H)
         self.Hmat.assemble()
@@ -170,9 +288,12 @@ class RadialStability(SteadySolver):
         and (``vectors``) the φ parts of their eigenvectors as functions on V."""
         self._require_state()
         self.k2.value = k * k
-        self.Amat.zeroEntries()
-        fpetsc.assemble_matrix(self.Amat, self._A)
-        self.Amat.assemble()
+        if self.entropy:
+            self._assemble_pencil(self.Amat, self.Bmat, self._A, self._B, True)
+        else:
+            self.Amat.zeroEntries()
+            fpetsc.assemble_matrix(self.Amat, self._A)
+            self.Amat.assemble()
         bound = self._upper_bound(k)
         shift = 1.05 * bound + 1e-6 * (1.0 + k * k)
         values, vecs = self._eig(self.Amat, self.Bmat, shift, nev=nev, vectors=vectors)
@@ -219,7 +340,7 @@ class RadialStability(SteadySolver):
         self.relax_from(phi, amplitude, tol)
         return True
 
-    def _eig(self, A, B, shift, nev=1, hermitian=False, vectors=False):
+    def _eig(self, A, B, shift, nev=1, hermitian=False, vectors=False, space=None):
         from slepc4py import SLEPc
 
         eps = SLEPc.EPS().create(self.comm)
@@ -248,7 +369,7 @@ class RadialStability(SteadySolver):
                 f"SLEPc found {n} of {nev} eigenvalues near the shift {shift:g} "
                 f"(a = {self.parameters()['a']:g}, b = {self.parameters()['b']:g})"
             )
-        vec = fem.Function(self.V if hermitian else self.W)
+        vec = fem.Function(space if space is not None else self.V if hermitian else self.W)
         vi = vec.x.petsc_vec.duplicate()
         pairs = []
         for i in range(n):
@@ -304,6 +425,7 @@ class RadialStability(SteadySolver):
         i = np.argmax(np.abs(phi_vals))
         phi_vals = phi_vals / phi_vals[i]
         _, psi_vals = self.gather()
+        _, unknown_vals = self.gather_unknown()
         mob = self.comm.allreduce(fem.assemble_scalar(self._mob_integral), op=MPI.SUM)
         out = Dispersion(
             k=ks,
@@ -319,6 +441,8 @@ class RadialStability(SteadySolver):
             psi_s=psi_vals,
             phi=phi_vals,
             mean_mobility=mob / self.volume,
+            unknown_s=unknown_vals,
+            unknown=self.unknown,
         )
         out.regime = self.classify(out, psi_vals)
         return out
@@ -336,3 +460,5 @@ class RadialStability(SteadySolver):
         super().destroy()
         for m in (self.Amat, self.Bmat, self.Hmat, self.Mmat):
             m.destroy()
+        if self._scale is not None:
+            self._scale.destroy()

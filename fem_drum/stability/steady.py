@@ -10,6 +10,22 @@ one the time stepper relaxes to.  (Eq. 27 of the paper writes the same equation 
 C = −μ_s.)  Where Newton fails from the guess, the drive is ramped up from 0
 (continuation); where ψ_s is radially unstable, :meth:`SteadySolver.relax_from` follows
 the dynamics off it to a stable steady state.
+
+In the entropy variable (``unknown = "w"``: the scene's ``model.formulation =
+"entropy"``, or asked for) the unknown is w_s = artanh ψ_s, so that saturated states
+(1 − |ψ_s| far below 1e-16: w_s = 39 at a = 0.03, R = 32) stay representable.  The
+residual is the entropy formulation's steady constitutive equation with its own helpers
+(:mod:`fem_drum.formulations.entropy`: sech² w without overflow, its exact cell mean for
+1D P1),
+
+    ∫ (w − s(tanh w, x) − μ_s) z + ∫ sech² w ∇w·∇z = 0,   ∫ tanh w = mean |Ω|,
+
+the discrete problem that the entropy time stepper relaxes to.  Newton caps |δw| at
+:data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration and judges
+convergence on the increments.  Unlike the time stepper's conservation rows, no row of
+this system degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the mass
+matrix), and only the constraint row's entries −∫ sech² w φ_j fall to 0 there, which
+MUMPS pivots over (condition estimates: tests/test_steady_entropy.py).
 """
 
 from __future__ import annotations
@@ -25,6 +41,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem_drum.discretisation import build_mesh, quadrature_degree
+from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation, sech2
 from fem_drum.physics import Physics
 from fem_drum.scene import Domain, Scene
 from fem_drum.solver import NewtonSolver
@@ -49,12 +66,19 @@ def radial_domain(domain: Domain) -> Domain:
 @dataclass
 class SteadyState:
     """ψ_s (a P_k function on the radial mesh), its chemical potential μ_s = −C and
-    the Newton iterations used."""
+    the Newton iterations used; ``unknown``: the function Newton solved for (ψ_s
+    itself, or w_s = artanh ψ_s in the entropy variable, where ψ_s holds tanh w_s at
+    the nodes, rounded to ±1 beyond double precision)."""
 
     psi: fem.Function
     mu: float
     mean: float
     iterations: int
+    unknown: fem.Function | None = None
+
+    def __post_init__(self):
+        if self.unknown is None:
+            self.unknown = self.psi
 
 
 class SteadySolver:
@@ -67,7 +91,7 @@ class SteadySolver:
     so :meth:`set_parameters` moves through a phase diagram without recompiling.
     """
 
-    def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
+    def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD, unknown: str | None = None):
         self.scene = scene.dimensionless()
         self.comm = comm
         self.domain = radial_domain(self.scene.domain)
@@ -82,7 +106,17 @@ class SteadySolver:
         self.dx = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": self.qdeg})
         self.V = fem.functionspace(self.mesh, ("Lagrange", deg))
         self.x = ufl.SpatialCoordinate(self.mesh)[0]
+        # the unknown: "w" = artanh ψ for the entropy formulation (or when asked), else ψ
+        if unknown is None:
+            unknown = "w" if model.formulation == EntropyFormulation.name else "psi"
+        if unknown not in ("psi", "w"):
+            raise ValueError(f"unknown = {unknown!r}: 'psi' or 'w'")
+        self.unknown = unknown
+        self.entropy = unknown == "w"
         self.psi = fem.Function(self.V, name="psi_s")
+        # the function Newton solves for: ψ_s itself, or w_s (ψ_s then its nodal tanh)
+        self.u = fem.Function(self.V, name="w_s") if self.entropy else self.psi
+        self.formulation = EntropyFormulation(self.physics) if self.entropy else None
         self.mu = 0.0
         self.volume = comm.allreduce(
             fem.assemble_scalar(fem.form(fem.Constant(self.mesh, 1.0) * self.dx)), op=MPI.SUM
@@ -110,6 +144,8 @@ class SteadySolver:
 
     # ------------------------------------------------------------- steady state
     def _steady_forms(self):
+        if self.entropy:
+            return self._steady_forms_w()
         w = ufl.TestFunction(self.V)
         psi, x, dx = self.psi, self.x, self.dx
         F = (self.physics.fprime(psi, x) * w + ufl.inner(ufl.grad(psi), ufl.grad(w))) * dx
@@ -118,31 +154,82 @@ class SteadySolver:
         self._mass = fem.form(psi * dx)
         self._ones = fpetsc.assemble_vector(fem.form(w * dx))
         self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self._dmass = None  # the constraint row is the μ column (∫ψ is linear)
+
+    def _steady_forms_w(self):
+        """The steady equations in w (the entropy formulation's constitutive equation
+        with ∇μ = 0) and the constraint ∫ tanh w, whose row −∫ sech² w φ_j changes with
+        the state."""
+        z = ufl.TestFunction(self.V)
+        w, x, dx, form = self.u, self.x, self.dx, self.formulation
+        F = (form.mu_source(w, x) * z + ufl.inner(form.gradient_psi(w), ufl.grad(z))) * dx
+        self._F = fem.form(F)
+        self._J = fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V)))
+        self._mass = fem.form(ufl.tanh(w) * dx)
+        self._dmass = fem.form(sech2(w) * z * dx)
+        self._ones = fpetsc.assemble_vector(fem.form(z * dx))
+        self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
 
     def steady_state(
-        self, mean: float | None = None, guess=None, stol: float = 1e-11, max_it: int = 40
+        self,
+        mean: float | None = None,
+        guess=None,
+        stol: float = 1e-11,
+        max_it: int | None = None,
+        guess_unknown=None,
     ) -> SteadyState:
         """Newton on (27)–(28) with ⟨ψ_s⟩ = ``mean`` (default: the scene's).
 
         ``guess``: a function f(x) -> ψ or an array of ψ dof values (default: the
-        current ψ_s if the parameters did not change, else ψ = mean).  When Newton
-        fails, the drive (a, c) is ramped up from 0 with halving continuation steps.
+        current ψ_s if the parameters did not change, else ψ = mean);
+        ``guess_unknown``: an array of dof values of the unknown instead (w in the
+        entropy variable, where ψ may round to ±1).  When Newton fails, the drive
+        (a, c) is ramped up from 0 with halving continuation steps.  ``max_it``
+        (default 40, in w 200: each iteration moves w by at most the cap) bounds each
+        Newton solve.
         """
         mean = self.mean if mean is None else float(mean)
         if not -1 < mean < 1:
             raise ValueError(f"mean = {mean} must lie in (-1, 1)")
-        if guess is not None:
+        if max_it is None:
+            max_it = 200 if self.entropy else 40
+        if guess_unknown is not None:
+            self._set_unknown(guess_unknown)
+        elif guess is not None:
             self._set_psi(guess)
         elif self.state is None or self.state.mean != mean:
-            self._set_psi(np.full(self.psi.x.array.size, mean))
-        start = self.psi.x.array.copy(), self.mu
+            self._reset(mean)
+        start = self.u.x.array.copy(), self.mu
         result = self._newton_solve(mean, stol, max_it)
         if not result.converged:
-            self.psi.x.array[:], self.mu = start
+            self.u.x.array[:], self.mu = start
             result = self._continuation(mean, stol, max_it)
         its = result.iterations
-        self.state = SteadyState(self.psi, self.mu, mean, its)
+        self._sync_psi()
+        self.state = SteadyState(self.psi, self.mu, mean, its, unknown=self.u)
+        self.last_result = result
         return self.state
+
+    def _reset(self, mean: float):
+        """The flat start: ψ = mean (w = artanh mean)."""
+        if self.entropy:
+            self._set_unknown(np.full(self.u.x.array.size, np.arctanh(mean)))
+        else:
+            self._set_psi(np.full(self.psi.x.array.size, mean))
+
+    def _set_unknown(self, values):
+        values = np.asarray(values, dtype=float)
+        if not self.entropy:
+            return self._set_psi(values)
+        if not np.all(np.isfinite(values)):
+            raise ValueError("the initial guess of w_s must be finite")
+        self.u.x.array[:] = values
+        self.u.x.scatter_forward()
+
+    def _sync_psi(self):
+        """ψ_s ← tanh w_s at the nodes (entropy variable; ψ_s is the unknown otherwise)."""
+        if self.entropy:
+            self.psi.x.array[:] = np.tanh(self.u.x.array)
 
     def _set_psi(self, guess):
         if callable(guess):
@@ -152,21 +239,38 @@ class SteadySolver:
         if np.any(np.abs(self.psi.x.array) >= 1):
             raise ValueError("the initial guess of ψ_s must lie strictly inside (-1, 1)")
         self.psi.x.scatter_forward()
+        if self.entropy:
+            self.u.x.array[:] = np.arctanh(self.psi.x.array)
 
     def _newton_solve(self, mean, stol, max_it):
         if self._newton is None:
             asm = BorderedAssembler(self)
             n_owned = self.V.dofmap.index_map.size_local
-            self._newton = NewtonSolver(
-                asm,
-                self.comm,
-                np.arange(n_owned),
-                DIRECT,
-                stol=stol,
-                atol=1e-14,
-                max_it=max_it,
-                jacobian="every_iteration",
-            )
+            if self.entropy:  # no ±1 bound; |δw| capped, convergence on the increments
+                self._newton = NewtonSolver(
+                    asm,
+                    self.comm,
+                    np.empty(0, np.int64),
+                    DIRECT,
+                    stol=stol,
+                    atol=0.0,
+                    max_it=max_it,
+                    jacobian="every_iteration",
+                    capped=np.arange(n_owned),
+                    cap=W_INCREMENT_CAP,
+                    residual_test=False,
+                )
+            else:
+                self._newton = NewtonSolver(
+                    asm,
+                    self.comm,
+                    np.arange(n_owned),
+                    DIRECT,
+                    stol=stol,
+                    atol=1e-14,
+                    max_it=max_it,
+                    jacobian="every_iteration",
+                )
         self._newton.assembler.mean = mean
         self._newton.stol, self._newton.max_it = stol, max_it
         return self._newton.solve()
@@ -174,29 +278,35 @@ class SteadySolver:
     def _continuation(self, mean, stol, max_it):
         """Ramp the drive a (and c, d, e through a, c only) from 0 to its value."""
         target = self.parameters()
-        self._set_psi(np.full(self.psi.x.array.size, mean))
+        self._reset(mean)
         s, ds, result = 0.0, 0.25, None
         while s < 1.0:
             trial = min(1.0, s + ds)
-            saved = self.psi.x.array.copy(), self.mu
+            saved = self.u.x.array.copy(), self.mu
             self._constants["a"].value = trial * target["a"]
             self._constants["c"].value = trial * target["c"]
             result = self._newton_solve(mean, stol, max_it)
             if result.converged:
                 s, ds = trial, min(2 * ds, 0.5)
                 continue
-            self.psi.x.array[:], self.mu = saved
-            self.psi.x.scatter_forward()
+            self.u.x.array[:], self.mu = saved
+            self.u.x.scatter_forward()
             ds /= 2
             if ds < 1e-4:
                 break
         self._constants["a"].value, self._constants["c"].value = target["a"], target["c"]
         if result is None or not result.converged or s < 1.0:
             p = self.parameters()
+            hint = (
+                ""
+                if self.entropy
+                else "; a state that saturates beyond double precision in ψ is carried by "
+                'the entropy variable: model.formulation = "entropy" (unknown w = artanh ψ)'
+            )
             raise SteadyStateError(
                 f"no steady radial state found for a = {p['a']:g}, b = {p['b']:g}, "
                 f"c = {p['c']:g}, mean = {mean:g} (continuation in the drive stopped at "
-                f"{s:.3g} of it: {result.reason if result else 'no step'})"
+                f"{s:.3g} of it: {result.reason if result else 'no step'}){hint}"
             )
         return result
 
@@ -227,7 +337,8 @@ class SteadySolver:
     # ------------------------------------------------------------- the dynamics
     def relax_from(self, direction: fem.Function, amplitude: float, tol: float) -> None:
         """Start the time stepper from ψ_s + amplitude·φ (φ = ``direction`` scaled to
-        max |φ| = 1), relax to a steady state and polish it with Newton."""
+        max |φ| = 1; in the entropy variable w_s + amplitude·φ, φ a direction of w),
+        relax to a steady state and polish it with Newton."""
         from fem_drum.scene import Initial
         from fem_drum.timestepping import Simulation
 
@@ -235,22 +346,43 @@ class SteadySolver:
         model = dataclasses.replace(
             self.scene.model, a=p["a"], b=p["b"], c=None if self.c_follows_a else p["c"]
         )
+        if self.entropy:
+            model = dataclasses.replace(model, formulation=EntropyFormulation.name)
         start = fem.Function(self.V)
         start.interpolate(direction)
         scale = self.comm.allreduce(float(np.max(np.abs(start.x.array), initial=0)), op=MPI.MAX)
-        values = self.psi.x.array + amplitude / scale * start.x.array
-        start.x.array[:] = np.clip(values, -1 + 1e-6, 1 - 1e-6)
         scene = dataclasses.replace(
             self.scene, domain=self.domain, model=model, initial=Initial(amplitude=0.0)
         )
         sim = Simulation(scene, self.comm, mesh=self.mesh)
-        sim.set_initial(start)
+        if self.entropy:
+            start.x.array[:] = self.u.x.array + amplitude / scale * start.x.array  # w₀
+            w0 = fem.Function(sim.disc.psi_space)
+            w0.interpolate(start)
+            # ψ₀ (inside (−1, 1)) for set_initial's consistent μ₀, then w₀ itself
+            start.x.array[:] = np.clip(np.tanh(start.x.array), -1 + 1e-15, 1 - 1e-15)
+            sim.set_initial(start)
+            sim.disc.set_state(w0.x.array, sim.disc.mu().x.array)
+            sim.psi_n.x.array[:] = w0.x.array
+        else:
+            values = self.psi.x.array + amplitude / scale * start.x.array
+            start.x.array[:] = np.clip(values, -1 + 1e-6, 1 - 1e-6)
+            sim.set_initial(start)
         sim.relax(tol=tol, dt0=0.1, max_steps=400)
-        self.psi.interpolate(sim.psi)
+        if self.entropy:
+            self.u.interpolate(sim.disc.psi())  # the unknown w of the relaxed state
+            guess = {"guess_unknown": self.u.x.array.copy()}
+        else:
+            self.psi.interpolate(sim.psi)
+            guess = {"guess": self.psi.x.array.copy()}
         sim.close()
-        self.steady_state(mean=self.state.mean, guess=self.psi.x.array.copy())
+        self.steady_state(mean=self.state.mean, **guess)
 
     # ------------------------------------------------------------------ results
+    def gather_unknown(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x, values) of the unknown Newton solved for (w_s, or ψ_s), as :meth:`gather`."""
+        return self.gather(self.u)
+
     def gather(self, f: fem.Function | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(x, values) of every dof of ψ_s (or of ``f`` on the same space), gathered on
         all ranks and sorted by x."""
@@ -273,12 +405,13 @@ class SteadySolver:
 class BorderedAssembler:
     """The Newton system of (27)–(28) with μ_s as one extra global unknown:
 
-        [ J    −b ] [δψ ]   [ F(ψ) − μ_s b     ]
-        [ −bᵀ   0 ] [δμ ] = [ −(∫ψ − mean |Ω|) ],   b_i = ∫ w_i,
+            [ J    −b ] [δψ ]   [ F(ψ) − μ_s b     ]
+            [ −bᵀ   0 ] [δμ ] = [ −(∫ψ − mean |Ω|) ],   b_i = ∫ w_i,
 
-    in the interface :class:`fem_drum.solver.NewtonSolver` drives (residual,
-    jacobian, update; owned ψ dofs first in every local block, μ_s last on the last
-    rank)."""
+    (in the entropy variable the constraint is ∫ tanh w, its row −∫ sech² w φ_j)
+        in the interface :class:`fem_drum.solver.NewtonSolver` drives (residual,
+        jacobian, update; owned ψ dofs first in every local block, μ_s last on the last
+        rank)."""
 
     def __init__(self, problem: SteadySolver):
         self.p = problem
@@ -291,7 +424,7 @@ class BorderedAssembler:
         self.owns_mu = comm.rank == self.mu_rank
         self.mu_row = self.N
         self.mean = problem.mean
-        self.u = problem.psi
+        self.u = problem.u
         self.J = fpetsc.create_matrix(problem._J)
         self.Fvec = fpetsc.create_vector(problem._F)
         nloc = self.n + (1 if self.owns_mu else 0)
@@ -326,13 +459,25 @@ class BorderedAssembler:
         A.zeroEntries()
         ai, aj, av = self.J.getValuesCSR()
         add = PETSc.InsertMode.ADD_VALUES
+        last = self.constraint_row()
         for i in range(self.n):
             row = self.start + i
             A.setValues(row, aj[ai[i] : ai[i + 1]], av[ai[i] : ai[i + 1]], addv=add)
             A.setValue(row, self.N, -self.ones[i], addv=add)
-            A.setValue(self.N, row, -self.ones[i], addv=add)
+            A.setValue(self.N, row, -last[i], addv=add)
         A.assemble()
         return A
+
+    def constraint_row(self) -> np.ndarray:
+        """d(∫ψ)/du_j for the owned dofs: b (ψ) or ∫ sech² w φ_j (w)."""
+        p = self.p
+        if p._dmass is None:
+            return self.ones
+        vec = fpetsc.assemble_vector(p._dmass)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        row = vec.getArray(readonly=True)[: self.n].copy()
+        vec.destroy()
+        return row
 
     def update(self, alpha: float, adjust=None):
         d = self.du.getArray(readonly=True)

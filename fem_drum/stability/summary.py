@@ -20,6 +20,18 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
         f"steady state      μ_s = {problem.state.mu:.8g} (C = {-problem.state.mu:.8g}), "
         f"ψ_s(0) = {np.interp(0.0, x, psi):+.6f}, ψ_s(±R) = {psi[0]:+.6f} / {psi[-1]:+.6f}, "
         f"{problem.state.iterations} Newton iterations",
+    ]
+    if d.unknown == "w" and d.unknown_s is not None:  # saturated cores: ψ_s rounds to ±1
+        from fem_drum.formulations.entropy import log10_gap_of_w
+
+        w = d.unknown_s
+        lines.append(
+            f"unknown w = artanh ψ  w_s(0) = {np.interp(0.0, x, w):+.6g}, w_s(±R) = "
+            f"{w[0]:+.6g} / {w[-1]:+.6g}, closest to ±1: 1 − |ψ_s| = "
+            f"10^{np.min(log10_gap_of_w(w)):.2f}, largest jump of w in a cell "
+            f"{np.max(np.abs(np.diff(w)), initial=0):.3g}"
+        )
+    lines += [
         f"necessary cond.   max_x [b + a q − 1/(1 − ψ_s²)] = {d.condition:+.6g} "
         f"({'holds' if d.condition > 0 else 'fails'})",
         f"radial stability  rightmost k = 0 rate {d.radial_rate:+.6g}",
