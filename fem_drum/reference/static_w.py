@@ -107,12 +107,14 @@ class StaticSolverW:
         self.q = self.surface.q(self.x)
 
     def drive(self, psi, scale=1.0):
-        """(s(ψ, x), ∂s/∂ψ) at the nodes, a and c multiplied by ``scale``."""
+        """(s(ψ, x), ∂s/∂ψ) at the nodes, a and c multiplied by ``scale`` (a number, or
+        a pair (scale, b) that also sets the contrast b)."""
+        scale, b = scale if isinstance(scale, tuple) else (scale, self.b)
         a, c = scale * self.a, scale * self.c
         q = self.q
-        s = a * q + self.g * self.x + (self.b + c * q) * psi + self.d * q * psi**2
+        s = a * q + self.g * self.x + (b + c * q) * psi + self.d * q * psi**2
         s = s + self.e * q * psi**3
-        ds = self.b + c * q + 2 * self.d * q * psi + 3 * self.e * q * psi**2
+        ds = b + c * q + 2 * self.d * q * psi + 3 * self.e * q * psi**2
         return s, ds
 
     def residual(self, w, mu, scale=1.0):
@@ -171,29 +173,43 @@ class StaticSolverW:
 
     def solve(self, guess=None, mu0=0.0, tol=1e-11, max_it=200) -> StaticProfileW:
         """Newton from ``guess`` (w at the nodes; default artanh mean), then, if it
-        fails, continuation in the drive from 0 with halving steps."""
+        fails, continuation in the drive from 0 with halving steps; if that fails for
+        b > 1 (a folding branch), the drive at b = 0.9 and then b from 0.9."""
         w0 = np.full(self.x.size, np.arctanh(self.mean)) if guess is None else guess
         out = self.newton(w0, mu0, 1.0, tol, max_it)
         if out is None:
-            w, mu = np.full(self.x.size, np.arctanh(self.mean)), 0.0
-            s, ds, its = 0.0, 0.25, 0
-            while s < 1.0:
-                trial = min(1.0, s + ds)
-                step = self.newton(w, mu, trial, tol, max_it)
-                if step is None:
-                    ds /= 2
-                    if ds < 1e-4:
-                        raise RuntimeError(
-                            f"FD static problem in w: continuation stopped at {s:.3g} of "
-                            f"the drive (a = {self.a}, b = {self.b}, R = {self.surface.R})"
-                        )
-                    continue
-                w, mu, n = step
-                its += n
-                s, ds = trial, min(2 * ds, 0.5)
-            out = (w, mu, its)
+            flat = np.full(self.x.size, np.arctanh(self.mean)), 0.0
+            out, s = self._ramp(*flat, lambda t: t, tol, max_it)
+            if out is None and self.b > 0.9:
+                out, s = self._ramp(*flat, lambda t: (t, 0.9), tol, max_it)
+                if out is not None:
+                    out, s = self._ramp(
+                        out[0], out[1], lambda t: (1.0, 0.9 + t * (self.b - 0.9)), tol, max_it
+                    )
+            if out is None:
+                raise RuntimeError(
+                    f"FD static problem in w: continuation stopped at {s:.3g} of the drive "
+                    f"(a = {self.a}, b = {self.b}, R = {self.surface.R})"
+                )
         w, mu, its = out
         return StaticProfileW(x=self.x.copy(), w=w, mu=float(mu), iterations=its)
+
+    def _ramp(self, w, mu, path, tol, max_it):
+        """Newton along the drive scale path(t), t from 0 to 1: ((w, μ, iterations) or
+        None, the t reached)."""
+        s, ds, its = 0.0, 0.25, 0
+        while s < 1.0:
+            trial = min(1.0, s + ds)
+            step = self.newton(w, mu, path(trial), tol, max_it)
+            if step is None:
+                ds /= 2
+                if ds < 1e-4:
+                    return None, s
+                continue
+            w, mu, n = step
+            its += n
+            s, ds = trial, min(2 * ds, 0.5)
+        return (w, mu, its), s
 
 
 def solve_static_w(a, b, R, cells, mean=0.0, *, c, guess=None, **kw) -> StaticProfileW:

@@ -51,6 +51,11 @@ from fem_drum.solver import NewtonSolver
 DIRECT = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
 
+# the contrast at which the entropy variable's fallback ramps the drive before b (< 1:
+# one branch from the flat start)
+B_RAMP = 0.9
+
+
 class SteadyStateError(RuntimeError):
     """Newton (with continuation in the drive) found no steady radial state."""
 
@@ -276,24 +281,24 @@ class SteadySolver:
         return self._newton.solve()
 
     def _continuation(self, mean, stol, max_it):
-        """Ramp the drive a (and c, d, e through a, c only) from 0 to its value."""
+        """Ramp the drive a (and c, d, e through a, c only) from 0 to its value.  In the
+        entropy variable, if that fails at a contrast b > 1 (a branch that folds: b > 1
+        separates phases even without drive), the drive is ramped at b = 0.9 and then b
+        from 0.9 to its value."""
         target = self.parameters()
         self._reset(mean)
-        s, ds, result = 0.0, 0.25, None
-        while s < 1.0:
-            trial = min(1.0, s + ds)
-            saved = self.u.x.array.copy(), self.mu
-            self._constants["a"].value = trial * target["a"]
-            self._constants["c"].value = trial * target["c"]
-            result = self._newton_solve(mean, stol, max_it)
-            if result.converged:
-                s, ds = trial, min(2 * ds, 0.5)
-                continue
-            self.u.x.array[:], self.mu = saved
-            self.u.x.scatter_forward()
-            ds /= 2
-            if ds < 1e-4:
-                break
+        s, result = self._ramp(mean, stol, max_it, lambda t: self._scale_drive(target, t))
+        if (s < 1.0 or not result.converged) and self.entropy and target["b"] > B_RAMP:
+            self._constants["b"].value = B_RAMP
+            self._reset(mean)
+            s, result = self._ramp(mean, stol, max_it, lambda t: self._scale_drive(target, t))
+            if s == 1.0 and result.converged:
+
+                def contrast(t):
+                    self._constants["b"].value = B_RAMP + t * (target["b"] - B_RAMP)
+
+                s, result = self._ramp(mean, stol, max_it, contrast, start=0.0)
+            self._constants["b"].value = target["b"]
         self._constants["a"].value, self._constants["c"].value = target["a"], target["c"]
         if result is None or not result.converged or s < 1.0:
             p = self.parameters()
@@ -309,6 +314,30 @@ class SteadySolver:
                 f"{s:.3g} of it: {result.reason if result else 'no step'}){hint}"
             )
         return result
+
+    def _scale_drive(self, target, t):
+        self._constants["a"].value = t * target["a"]
+        self._constants["c"].value = t * target["c"]
+
+    def _ramp(self, mean, stol, max_it, path, start=0.0):
+        """Newton along path(t), t from ``start`` to 1, each step from the last state:
+        steps double on success (up to 0.5) and halve on failure (down to 1e-4).
+        Returns (the t reached, the last Newton result)."""
+        s, ds, result = start, 0.25, None
+        while s < 1.0:
+            trial = min(1.0, s + ds)
+            saved = self.u.x.array.copy(), self.mu
+            path(trial)
+            result = self._newton_solve(mean, stol, max_it)
+            if result.converged:
+                s, ds = trial, min(2 * ds, 0.5)
+                continue
+            self.u.x.array[:], self.mu = saved
+            self.u.x.scatter_forward()
+            ds /= 2
+            if ds < 1e-4:
+                break
+        return s, result
 
     def mu_slope(self) -> float:
         """dμ_s/d(mean) at the current steady state: one solve with the bordered

@@ -1,0 +1,315 @@
+"""Steady radial states and axial modes in the entropy variable w = artanh ψ
+(:class:`fem_drum.stability.SteadySolver` with ``unknown = "w"``): agreement with the ψ
+form where both apply, the discrete problem the entropy time stepper relaxes to, the
+saturated states the ψ form refuses against the independent FD reference in w
+(:mod:`fem_drum.reference.static_w`), the pencil's spectrum against dense and FD
+eigen-solves, and convergence under refinement."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from mpi4py import MPI
+
+from fem_drum.reference import static_w as fdw
+from fem_drum.scene import Domain, Initial, Model, Scene
+from fem_drum.stability import (
+    REGIMES,
+    RadialStability,
+    SteadySolver,
+    SteadyStateError,
+    phase_diagram,
+)
+from fem_drum.timestepping import Simulation
+
+B = 0.9
+
+
+def scene(a=0.03, R=4.0, h=0.1, b=B, formulation="entropy", mean=0.0):
+    return Scene(
+        domain=Domain(R=R, h=h),
+        model=Model(a=a, b=b, formulation=formulation),
+        initial=Initial(mean=mean, amplitude=0.0),
+    )
+
+
+def orders(errors):
+    errors = np.asarray(errors, dtype=float)
+    return np.log2(errors[:-1] / errors[1:])
+
+
+def interface(x, w):
+    """The zero of w (of ψ) on x > 0, by linear interpolation (P1: exact)."""
+    i = np.flatnonzero((np.sign(w[:-1]) != np.sign(w[1:])) & (x[1:] > 0))[0]
+    return x[i] - w[i] * (x[i + 1] - x[i]) / (w[i + 1] - w[i])
+
+
+def test_the_unknown_follows_the_formulation():
+    comm = MPI.COMM_SELF
+    assert SteadySolver(scene(h=0.5), comm).unknown == "w"
+    assert SteadySolver(scene(h=0.5, formulation="artanh"), comm).unknown == "psi"
+    assert SteadySolver(scene(h=0.5, formulation="artanh"), comm, unknown="w").unknown == "w"
+    with pytest.raises(ValueError, match="'psi' or 'w'"):
+        SteadySolver(scene(h=0.5), comm, unknown="phi")
+
+
+@pytest.mark.mpi
+def test_mild_case_agrees_with_the_psi_form_to_the_discretisation_error(comm):
+    """a = 0.03, R = 4: the w and ψ discretisations are different (P1 in w with the
+    exact cell mean of sech² w vs P1 in ψ), so ψ_s, μ_s, σ(k), λ₀ and dμ_s/dmean agree
+    to O(h²): their differences fall at order 2 from h = 0.1 to 0.05."""
+    diffs = []
+    for h in (0.1, 0.05):
+        pw = RadialStability(scene(h=h), comm)
+        pp = RadialStability(scene(h=h, formulation="artanh"), comm)
+        sw, sp = pw.steady_state(), pp.steady_state()
+        assert pw.last_result.converged and sw.iterations < 20
+        _, psi_w = pw.gather()
+        _, psi_p = pp.gather()
+        row = [
+            np.max(np.abs(psi_w - psi_p)),
+            abs(sw.mu - sp.mu),
+            abs(pw.sigma_max(0.25) - pp.sigma_max(0.25)),
+            abs(pw.lambda0() - pp.lambda0()),
+            abs(pw.mu_slope() - pp.mu_slope()),
+        ]
+        diffs.append(row)
+        assert pw.dispersion(ks=()).regime == pp.dispersion(ks=()).regime
+        pw.destroy()
+        pp.destroy()
+    rates = orders(np.array(diffs))[0]
+    if comm.rank == 0:
+        print(f"\nw vs ψ form, h = 0.1, 0.05: {diffs}, orders {rates}")
+    assert np.all(rates > 2 - 0.3), (diffs, rates)
+    assert diffs[-1][0] < 1e-5
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("a", [0.03, 0.5])
+def test_the_entropy_stepper_relaxes_to_the_newton_state(comm, a):
+    """The steady problem is the entropy time stepper's: relaxed from w_s + 0.2 cos(πx/R)
+    (a = 0.5: 1 − ψ_s(0) = 1e-9), the stepper ends on the Newton state at its own mean
+    to the solvers' tolerances (relax stops on the change of ψ, which in a saturated
+    core is sech² w times that of w)."""
+    R = 4.0
+    p = SteadySolver(scene(a=a, h=0.1), comm)
+    p.steady_state()
+    x, w = p.gather_unknown()
+    sim = Simulation(scene(a=a, h=0.1), comm, mesh=p.mesh)
+    sim.set_initial(lambda X: np.tanh(np.interp(X[0], x, w) + 0.2 * np.cos(np.pi * X[0] / R)))
+    sim.relax(tol=1e-12, max_steps=400)
+    _, relaxed = sim.gather("w")
+    mean = sim.mass()  # ∫ψ/|Ω|
+    sim.close()
+    state = p.steady_state(mean=mean, guess_unknown=p.u.x.array.copy())
+    _, w2 = p.gather_unknown()
+    gap = np.max(np.abs(relaxed - w2))
+    gap_psi = np.max(np.abs(np.tanh(relaxed) - np.tanh(w2)))
+    if comm.rank == 0:
+        print(f"\na = {a}: relaxed vs Newton max |Δw| = {gap:.2e}, |Δψ| {gap_psi:.2e}")
+    assert state.iterations <= 10
+    # relax stops at max |Δψ| < 1e-12 per step: in w that is 1e-12 / sech² w
+    assert gap_psi < 1e-10
+    assert gap < 1e-10 / np.min(fdw.sech2(w2))
+    p.destroy()
+
+
+# the cases of issue 15 item 5 (b = 0.9 unless given): (a, R, b, h)
+SLOW = pytest.mark.slow
+SATURATED = [
+    (0.2, 4.0, B, 0.1),
+    (0.5, 4.0, B, 0.1),
+    (1.0, 4.0, B, 0.05),
+    pytest.param(0.03, 16.0, B, 0.1, marks=SLOW),  # 8 s
+    (0.5, 4.0, 0.5, 0.1),
+    (0.5, 4.0, 1.5, 0.1),
+    pytest.param(0.5, 4.0, 3.0, 0.1, marks=SLOW),  # 16 s: continuation in a, then b
+]
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("a, R, b, h", SATURATED)
+def test_saturated_steady_states_against_the_fd_reference(comm, a, R, b, h):
+    """Each steady state is found (Newton in w, continuation where needed), classified
+    (never "no steady state found"), and agrees with the FD solution in w on the same
+    nodes to the discretisation error: at h/2, |FEM − FD| in ψ (max over the nodes),
+    μ_s and the interface position is at most the sum of the two methods' own changes
+    from h to h/2 (each second order, so each change is about 3× its error at h/2;
+    the convergence is irregular where w jumps inside a cell at a core's edge)."""
+    fem_runs, fd_runs = [], []
+    for hh in (h, h / 2):
+        p = RadialStability(scene(a=a, R=R, h=hh, b=b), comm)
+        state = p.steady_state()
+        x, w = p.gather_unknown()
+        fd = fdw.solve_static_w(a, b, R, round(2 * R / hh), c=a)
+        assert np.allclose(fd.x, x, atol=1e-12)
+        fem_runs.append((np.tanh(w), state.mu, interface(x, w)))
+        fd_runs.append((fd.psi, fd.mu, interface(fd.x, fd.w)))
+        if hh == h:
+            d = p.dispersion(ks=(), points=8)
+            assert d.regime != "no steady state found" and d.regime in REGIMES
+        p.destroy()
+
+    def gaps(u, v, coarse_nodes=False):
+        psi_u = u[0][::2] if coarse_nodes else u[0]
+        return np.array([np.max(np.abs(psi_u - v[0])), abs(u[1] - v[1]), abs(u[2] - v[2])])
+
+    diff = [gaps(f, r) for f, r in zip(fem_runs, fd_runs)]
+    fem_change = gaps(fem_runs[1], fem_runs[0], coarse_nodes=True)
+    fd_change = gaps(fd_runs[1], fd_runs[0], coarse_nodes=True)
+    if comm.rank == 0:
+        print(
+            f"\na = {a}, R = {R}, b = {b}: |FEM − FD| (ψ, μ, x_I) at h {diff[0]}, h/2 "
+            f"{diff[1]}; changes h → h/2: FEM {fem_change}, FD {fd_change}"
+        )
+    assert np.all(diff[1] <= fem_change + fd_change), (diff, fem_change, fd_change)
+
+
+def test_the_psi_form_refuses_what_the_w_form_finds():
+    """a = 0.5, R = 4: the ψ form's continuation stops short of the drive and says to use
+    the entropy variable; the w form finds the state (1 − ψ_s(0) ≈ 1e-9)."""
+    comm = MPI.COMM_SELF
+    p = SteadySolver(scene(a=0.5, h=0.1, formulation="artanh"), comm)
+    with pytest.raises(SteadyStateError, match='model.formulation = "entropy"'):
+        p.steady_state()
+    p.destroy()
+    p = SteadySolver(scene(a=0.5, h=0.1), comm)
+    p.steady_state()
+    x, w = p.gather_unknown()
+    gap = 2 * math.exp(-2 * np.interp(0.0, x, w))
+    assert 1e-10 < gap < 1e-8
+    p.destroy()
+
+
+def test_rightmost_rates_in_w_are_the_rightmost_of_the_dense_pencil():
+    """a = 0.5, R = 4 (saturated core): the shift-and-invert rates of the scaled pencil
+    are its rightmost finite eigenvalues (dense QZ, serial) and lie below the shift;
+    λ₀ is the smallest eigenvalue of H_w η = λ S η."""
+    p = RadialStability(scene(a=0.5, h=0.1), MPI.COMM_SELF)
+    p.steady_state()
+    lam0 = p.lambda0()
+    vals = sl.eig(p.Hmat[:, :], p.Mmat[:, :], right=False)
+    vals = vals[np.isfinite(vals)]
+    assert np.max(np.abs(vals.imag)) < 1e-8 * np.max(np.abs(vals.real))
+    assert abs(lam0 - vals.real.min()) < 1e-8 * max(1.0, abs(lam0))
+    for k in (0.0, 0.1, 0.3, 1.0):
+        top = p.rates(k, nev=2)
+        w = sl.eig(p.Amat[:, :], p.Bmat[:, :], right=False)
+        w = np.sort(w[np.isfinite(w)].real)[::-1]
+        assert top[0] <= p._upper_bound(k) * 1.05 + 1e-6 * (1 + k * k)
+        assert np.allclose(top, w[:2], rtol=1e-8, atol=1e-11), (k, top, w[:3])
+    p.destroy()
+
+
+@pytest.mark.mpi
+def test_saturated_growth_rates_against_an_fd_eigen_solve(comm):
+    """a = 0.03, R = 16 (w_s(0) = 10.4): σ(k) of the FEM pencil in w and of the FD
+    linearisation in w (reference/static_w.py, SciPy) converge to each other: their
+    difference falls from h = 0.05 to 0.025 at order ≥ 1 (measured 1.5: the core edges,
+    where w jumps by about 5 in a cell, are not resolved at these meshes), and is below
+    2 % of |σ| at h = 0.025."""
+    ks = (0.05, 0.1, 0.3)
+    diffs, last = [], None
+    for h in (0.05, 0.025):
+        p = RadialStability(scene(a=0.03, R=16.0, h=h), comm)
+        p.steady_state()
+        prob = fdw.StaticSolverW(0.03, B, 16.0, round(32 / h), c=0.03)
+        fd = prob.solve()
+        fem_rates = np.array([p.sigma_max(k) for k in ks])
+        fd_rates = np.array([fdw.axial_growth_rates(prob, fd, k)[0] for k in ks])
+        diffs.append(np.abs(fem_rates - fd_rates))
+        last = fem_rates
+        p.destroy()
+    rates = orders(np.array(diffs))
+    if comm.rank == 0:
+        print(f"\nR = 16: σ(k) FEM {last}, |FEM − FD| {diffs}, orders {rates}")
+    assert np.all(last < 0)  # radial only: every axial mode decays
+    assert np.all(rates > 1.0), rates
+    assert np.all(diffs[-1] < 0.02 * np.abs(last))
+
+
+def _interpolated(p, x, w):
+    """Dof values on p's mesh of the piecewise-linear (x, w) (a guess, any partition)."""
+    xs = p.V.tabulate_dof_coordinates()[:, 0]
+    return np.interp(xs, x, w)
+
+
+def convergence(comm, a, R, h0, levels=4, ref_factor=32):
+    """max |ψ_h − ψ_ref| at the nodes of h and |x_I,h − x_I,ref| (zero of ψ, x > 0) for
+    h = h0, h0/2, …, against h0/ref_factor."""
+    guess, states = None, {}
+    for j in [*range(levels), int(math.log2(ref_factor))]:
+        h = h0 / 2**j
+        p = SteadySolver(scene(a=a, R=R, h=h), comm)
+        p.steady_state(guess_unknown=None if guess is None else _interpolated(p, *guess))
+        states[j] = p.gather_unknown()
+        guess = states[j]
+        p.destroy()
+    x_ref, w_ref = states[int(math.log2(ref_factor))]
+    psi_ref, xi_ref = np.tanh(w_ref), interface(x_ref, w_ref)
+    errors, positions = [], []
+    for j in range(levels):
+        x, w = states[j]
+        step = ref_factor // 2**j
+        assert np.allclose(x_ref[::step], x, atol=1e-12)
+        errors.append(np.max(np.abs(np.tanh(w) - psi_ref[::step])))
+        positions.append(abs(interface(x, w) - xi_ref))
+    return np.array(errors), np.array(positions)
+
+
+@pytest.mark.mpi
+def test_steady_state_in_w_converges_at_order_2():
+    """a = 0.5, R = 4, P1, h = 0.1 … 0.0125 against h = 0.003125: max |ψ − ψ_ref| at the
+    nodes and the interface position (the zero of ψ) converge at order 2 (≥ 1.7)."""
+    comm = MPI.COMM_WORLD
+    errors, positions = convergence(comm, 0.5, 4.0, 0.1)
+    if comm.rank == 0:
+        print(f"\na = 0.5, R = 4: ψ errors {errors}, orders {orders(errors)}")
+        print(f"interface errors {positions}, orders {orders(positions)}")
+    assert orders(errors)[-1] > 2 - 0.3 and np.all(orders(errors) > 1.5)
+    assert orders(positions)[-1] > 2 - 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_saturated_steady_state_converges_at_order_2_slow():
+    """a = 0.03, R = 16 (w_s(0) = 10.4), h = 0.1 … 0.0125 against h = 0.003125."""
+    comm = MPI.COMM_WORLD
+    errors, positions = convergence(comm, 0.03, 16.0, 0.1)
+    if comm.rank == 0:
+        print(f"\na = 0.03, R = 16: ψ errors {errors}, orders {orders(errors)}")
+        print(f"interface errors {positions}, orders {orders(positions)}")
+    assert orders(errors)[-1] > 2 - 0.3
+    assert orders(positions)[-1] > 2 - 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+@pytest.mark.parametrize("R, h", [(32.0, 0.025), (64.0, 0.0125)])
+def test_wide_drums_against_the_fd_reference_slow(comm, R, h):
+    """a = 0.03, R = 32 (w_s(0) = 39: 1 − ψ ~ 1e-34) and 64: the FEM state in w and the
+    FD state on the same nodes agree in ψ and μ_s to the discretisation error."""
+    p = RadialStability(scene(a=0.03, R=R, h=h), comm)
+    state = p.steady_state()
+    x, w = p.gather_unknown()
+    fd = fdw.solve_static_w(0.03, B, R, round(2 * R / h), c=0.03, guess=w)
+    dpsi = np.max(np.abs(np.tanh(w) - fd.psi))
+    if comm.rank == 0:
+        print(f"\nR = {R}: w(0) {np.interp(0, x, w):.4f} vs FD {np.interp(0, fd.x, fd.w):.4f}")
+        print(f"μ {state.mu:.6f} vs {fd.mu:.6f}, max |Δψ| {dpsi:.2e}")
+    assert abs(state.mu - fd.mu) < 1e-2 * abs(fd.mu)
+    assert dpsi < 1e-2
+    assert p.dispersion(ks=(), points=8).regime != "no steady state found"
+    p.destroy()
+
+
+def test_aR_phase_diagram_in_w_has_no_missing_cells():
+    """A coarse (a, R) sweep in w: every cell classified (the ψ form marks R = 16 and
+    a = 0.5 "no steady state found")."""
+    comm = MPI.COMM_SELF
+    missing = REGIMES.index("no steady state found")
+    for R, h in ((4.0, 0.1), (16.0, 0.1)):
+        pd = phase_diagram(scene(R=R, h=h), [0.03, 0.5], [B], comm, points=6)
+        assert np.all(pd.regime != missing), (R, pd.regime)
+        assert np.all(np.isfinite(pd.lambda0))
