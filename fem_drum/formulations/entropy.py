@@ -50,6 +50,9 @@ from fem_drum.formulations.base import Formulation, MixedForms
 
 # largest change of w per Newton iteration (measured: docs/stability.md)
 W_INCREMENT_CAP = 2.0
+# above this |w₁ − w₀| (in a cell) sinh overflows: the cell mean of sech² is the plain
+# difference quotient of tanh (exp overflows at 709.78)
+SINH_OVERFLOW = 700.0
 # below this |Δ|, sinh Δ / Δ is its Taylor series 1 + Δ²/6 + Δ⁴/120 (error < 2e-16)
 SINHC_TAYLOR = 1e-2
 
@@ -93,7 +96,14 @@ def cell_mean_sech2(w, midpoints):
     grad = w.dx(0)
     wm = w + (midpoints - x) * grad  # w at the cell's midpoint
     d = half * grad  # (w₁ − w₀)/2
-    return sinhc(2 * d) * sech(wm - d) * sech(wm + d)
+    # |w₁ − w₀| ≥ SINH_OVERFLOW: sinh overflows (inf · 0 = nan); the plain difference
+    # quotient has no cancellation there (one of tanh w₀, tanh w₁ is ±1 to rounding and
+    # the other either the opposite — the quotient 2/|Δ| — or the same: the true mean
+    # below e^{−2|w|}, far below double precision, and 0)
+    plain = (ufl.tanh(wm + d) - ufl.tanh(wm - d)) / (2 * d)
+    return ufl.conditional(
+        ufl.lt(abs(2 * d), SINH_OVERFLOW), sinhc(2 * d) * sech(wm - d) * sech(wm + d), plain
+    )
 
 
 def cell_midpoints(msh):

@@ -63,6 +63,9 @@ REGIMES = (
     "no steady state found",  # e.g. saturation: 1 − |ψ_s| below double precision
 )
 EPS_PREFIX = "fem_drum_eps_"
+# entropy variable: sech² w_s and the mobility no smaller than this in the pencil (below
+# it, i.e. |w_s| > 320, they would underflow to 0 and leave zero rows)
+MOBILITY_FLOOR = 1e-280
 # λ₀ within this of 0 counts as 0 (marginal: b = 1 at a = 0), rates likewise
 LAMBDA_TOL = 1e-9
 
@@ -173,8 +176,11 @@ class RadialStability(SteadySolver):
         form, w_s, x = self.formulation, self.u, self.x
         eta, nu = ufl.TrialFunctions(self.W)
         v, z = ufl.TestFunctions(self.W)
-        S = sech2(w_s)
-        M = form.mobility(w_s)
+        # where sech² w_s underflows (|w_s| > 354: a q ≳ 350, e.g. a = 1 at R = 32) it is
+        # floored at MOBILITY_FLOOR: those rows, scaled, stay σ η = … of size O(1),
+        # and the rates they add are of the size of the floor
+        S = ufl.max_value(sech2(w_s), MOBILITY_FLOOR)
+        M = ufl.max_value(form.mobility(w_s), MOBILITY_FLOOR)
         self.M = M
         dx, k2, g = self.dx, self.k2, ufl.grad
         # the linearised local part (1 − s′ S) η and ∇ψ's derivative (Sη)′, from UFL
@@ -374,17 +380,21 @@ class RadialStability(SteadySolver):
         pairs = []
         for i in range(n):
             lam = eps.getEigenpair(i, vec.x.petsc_vec, vi)
-            if abs(lam.imag) > 1e-8 * max(1.0, abs(lam.real)):
-                raise RuntimeError(f"complex growth rate {lam} (the spectrum should be real)")
             values = None
             if vectors:
                 vec.x.scatter_forward()
                 values = vec.x.array.copy()
-            pairs.append((lam.real, values))
+            pairs.append((lam, values))
         eps.destroy()
         vi.destroy()
-        pairs.sort(key=lambda p: abs(p[0] - shift))  # nearest the shift first
-        values = np.array([p[0] for p in pairs[:nev]])
+        pairs.sort(key=lambda p: abs(p[0].real - shift))  # nearest the shift first
+        # only the pairs returned must be real: shift-and-invert also converges some far
+        # from the shift, e.g. of size 1/sech² w_s (1e19) in a saturated core, whose
+        # imaginary parts are rounding of that size
+        for lam, _ in pairs[:nev]:
+            if abs(lam.imag) > 1e-8 * max(1.0, abs(lam.real)):
+                raise RuntimeError(f"complex growth rate {lam} (the spectrum should be real)")
+        values = np.array([p[0].real for p in pairs[:nev]])
         return values, [p[1] for p in pairs[:nev]]
 
     # ------------------------------------------------------------------ results
