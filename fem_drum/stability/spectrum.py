@@ -70,6 +70,14 @@ MOBILITY_FLOOR = 1e-280
 LAMBDA_TOL = 1e-9
 
 
+# the tolerance of the rough first solve when the bound is too far above the spectrum
+ROUGH_TOL = 1e-6
+
+
+class EigenSolveError(RuntimeError):
+    """SLEPc converged fewer eigenvalues than asked for."""
+
+
 @dataclass
 class Dispersion:
     """σ_max(k) of axial modes about ψ_s, and the most unstable mode."""
@@ -302,7 +310,18 @@ class RadialStability(SteadySolver):
             self.Amat.assemble()
         bound = self._upper_bound(k)
         shift = 1.05 * bound + 1e-6 * (1.0 + k * k)
-        values, vecs = self._eig(self.Amat, self.Bmat, shift, nev=nev, vectors=vectors)
+        try:
+            values, vecs = self._eig(self.Amat, self.Bmat, shift, nev=nev, vectors=vectors)
+        except EigenSolveError:
+            # the bound lies far above the spectrum (strong segregation: F ~ 100), where
+            # the rightmost θ = 1/(σ − shift) are relatively too close to converge: a
+            # loose solve at the bound finds the rightmost σ to ≈ tol·(shift − σ), then
+            # a shift just above it (all eigenvalues lie below it) resolves it
+            rough, _ = self._eig(self.Amat, self.Bmat, shift, nev=1, tol=ROUGH_TOL)
+            margin = 100 * ROUGH_TOL * (shift - rough[0]) + 1e-6 * (1.0 + k * k)
+            values, vecs = self._eig(
+                self.Amat, self.Bmat, rough[0] + margin, nev=nev, vectors=vectors
+            )
         if not vectors:
             return values
         funcs = []
@@ -346,7 +365,7 @@ class RadialStability(SteadySolver):
         self.relax_from(phi, amplitude, tol)
         return True
 
-    def _eig(self, A, B, shift, nev=1, hermitian=False, vectors=False, space=None):
+    def _eig(self, A, B, shift, nev=1, hermitian=False, vectors=False, space=None, tol=None):
         from slepc4py import SLEPc
 
         eps = SLEPc.EPS().create(self.comm)
@@ -354,7 +373,7 @@ class RadialStability(SteadySolver):
         eps.setProblemType(SLEPc.EPS.ProblemType.GHEP if hermitian else SLEPc.EPS.ProblemType.GNHEP)
         eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
         eps.setDimensions(nev=nev, ncv=max(20, 2 * nev + 10))
-        eps.setTolerances(self.eps_tol, 500)
+        eps.setTolerances(self.eps_tol if tol is None else tol, 500)
         eps.setTarget(shift)
         eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
         st = eps.getST()
@@ -371,7 +390,7 @@ class RadialStability(SteadySolver):
         n = eps.getConverged()
         if n < nev:
             eps.destroy()
-            raise RuntimeError(
+            raise EigenSolveError(
                 f"SLEPc found {n} of {nev} eigenvalues near the shift {shift:g} "
                 f"(a = {self.parameters()['a']:g}, b = {self.parameters()['b']:g})"
             )
