@@ -10,9 +10,12 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
+from fem_drum.log import get_logger
 from fem_drum.scene import Scene
 from fem_drum.stability.spectrum import REGIMES, RadialStability
 from fem_drum.stability.steady import SteadyStateError
+
+_log = get_logger("stability.diagrams")
 
 
 # ------------------------------------------------------------------ phase diagram
@@ -158,3 +161,73 @@ def periodic_modes(problem: RadialStability, L: float, k_cut: float) -> dict:
     n = np.arange(1, n_max + 1)
     k = 2 * math.pi * n / L
     return {"n": n, "k": k, "sigma": np.array([problem.sigma_max(kk) for kk in k])}
+
+
+# ------------------------------------------------------------- resolved radial meshes
+@dataclass
+class ResolvedPoint:
+    """One (a, R) point on the coarsest uniform radial mesh that resolves its spectrum:
+    h halved until λ₀ (and so k_c) changes by less than ``tol`` and the regime stays."""
+
+    a: float
+    R: float
+    h: float
+    converged: bool
+    lambda0: list  # λ₀ on each mesh tried (h0, h0/2, …)
+    dispersion: object  # the Dispersion on the last mesh
+    mu: float
+    w_centre: float  # w_s(0) (ψ_s(0) = tanh of it)
+
+
+def resolved_point(
+    scene: Scene,
+    a: float,
+    b: float,
+    h0: float,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    tol: float = 1e-3,
+    max_cells: int = 1 << 16,
+    points: int = 12,
+    guess=None,
+) -> ResolvedPoint:
+    """The steady state in w and its axial spectrum at (a, b) on the scene's drum, the
+    uniform radial mesh halved from h0 until λ₀ changes by less than ``tol``·max(1, |λ₀|)
+    between two meshes, with the same sign (at a saturated core's edge w_s jumps
+    within a cell and the P1 pencil has spurious modes there, localised at the jump,
+    until h is small enough: at a = 0.03, R = 32 h ≤ 0.00625, docs/stability.md), or
+    ``max_cells`` is reached (``converged = False``).  ``guess``: (x, w) of a nearby state."""
+    R = scene.domain.R
+    h, lams = h0, []
+    while True:
+        cells = round(2 * scene.domain.surface.half_width / h)
+        dom = dataclasses.replace(scene.domain, h=h, nx=None)
+        prob = RadialStability(dataclasses.replace(scene, domain=dom), comm, unknown="w")
+        prob.set_parameters(a=a, b=b)
+        xs = prob.V.tabulate_dof_coordinates()[:, 0]
+        state = prob.steady_state(guess_unknown=None if guess is None else np.interp(xs, *guess))
+        guess = prob.gather_unknown()
+        lams.append(prob.lambda0())  # the resolution test; the full spectrum at the end
+        _log.info(
+            f"a = {a:g}, R = {R:g}, h = {h:g}: λ₀ = {lams[-1]:+.6g}, "
+            f"{state.iterations} Newton iterations"
+        )
+        done = (
+            len(lams) > 1
+            and abs(lams[-1] - lams[-2]) < tol * max(1.0, abs(lams[-1]))
+            and (lams[-1] < 0) == (lams[-2] < 0)
+        )
+        if done or 2 * cells > max_cells:
+            d = prob.dispersion(points=points)
+            prob.destroy()
+            return ResolvedPoint(
+                a=a,
+                R=R,
+                h=h,
+                converged=done,
+                lambda0=list(lams),
+                dispersion=d,
+                mu=state.mu,
+                w_centre=float(np.interp(0.0, *guess)),
+            )
+        prob.destroy()
+        h /= 2

@@ -1,0 +1,236 @@
+"""Steady states and axial modes across the (a, R) plane, in the entropy variable.
+
+For every (a, R) of the grid (b = 0.9, c = a, mean 0) the steady radial state is found
+by Newton in w = artanh ψ (:class:`fem_drum.stability.SteadySolver`, continuation where
+needed) and its axial spectrum computed (:class:`fem_drum.stability.RadialStability`),
+on the coarsest uniform radial mesh that resolves it
+(:func:`fem_drum.stability.diagrams.resolved_point`: h halved from 0.1 until λ₀ changes
+by less than ``--tol`` relative with the same regime, at most ``--max-cells`` cells).
+Then the band wavelength λ*(R) along two lines: a = 0.03 and a R² = 0.48 (the Fig. 4
+drive at the drum's centre), with the fitted exponent of λ* ∝ R^p.
+
+    scripts/fenicsx-env python3 benchmarks/phase_aR.py --out out/phase_aR
+    scripts/fenicsx-env python3 benchmarks/phase_aR.py --short        # a coarse grid
+
+Writes into ``--out``: phase_aR.csv, phase_aR.md (the table of docs/stability.md),
+wavelength.csv, wavelength.md, phase_diagram_aR.png and wavelength_R.png (also copied to
+docs/figures/ with ``--figures``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from fem_drum.log import configure, get_logger
+from fem_drum.runfolder import prepare_folder, write_columns
+from fem_drum.scene import Domain, Initial, Model, Scene
+from fem_drum.stability import REGIMES
+from fem_drum.stability.diagrams import resolved_point
+
+log = get_logger("benchmarks.phase_aR")
+REPO = Path(__file__).resolve().parents[1]
+B = 0.9
+
+
+def base_scene(R: float, a: float, h: float) -> Scene:
+    return Scene(
+        domain=Domain(R=R, h=h),
+        model=Model(a=a, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+
+
+def sweep(R_values, a_values, comm, tol, max_cells, points):
+    """One resolved point per (R, a), a ascending per R, each starting from its
+    neighbour's state."""
+    rows = []
+    for R in R_values:
+        guess = None
+        for a in a_values:
+            start = time.perf_counter()
+            r = resolved_point(
+                base_scene(R, a, 0.1),
+                a,
+                B,
+                min(0.1, R / 20),
+                comm,
+                tol=tol,
+                max_cells=max_cells,
+                points=points,
+                guess=guess,
+            )
+            d = r.dispersion
+            guess = (d.x, d.unknown_s)
+            rows.append(
+                {
+                    "R": R,
+                    "a": a,
+                    "regime": REGIMES.index(d.regime),
+                    "regime_name": d.regime,
+                    "resolved": int(r.converged),
+                    "h": r.h,
+                    "cells": round(2 * R / r.h),
+                    "lambda0": d.lambda0,
+                    "lambda0_coarser": r.lambda0[-2] if len(r.lambda0) > 1 else np.nan,
+                    "k_cut": d.k_cut,
+                    "k_star": d.k_star,
+                    "wavelength": d.wavelength,
+                    "sigma_star": d.sigma_star if d.k_cut > 0 else np.nan,
+                    "radial_rate": d.radial_rate,
+                    "mu": r.mu,
+                    "w_centre": r.w_centre,
+                    "max_jump_w": float(np.max(np.abs(np.diff(d.unknown_s)))),
+                    "seconds": time.perf_counter() - start,
+                }
+            )
+            row = rows[-1]
+            log.info(
+                f"R = {R:g}, a = {a:g}: {row['regime_name']}, h = {row['h']:g}"
+                f"{'' if row['resolved'] else ' (not resolved)'}, λ₀ = {row['lambda0']:.4g}, "
+                f"λ* = {row['wavelength']:.4g}, w(0) = {row['w_centre']:.4g}, "
+                f"{row['seconds']:.1f} s"
+            )
+    return rows
+
+
+def fit_exponent(R, lam):
+    """p of λ* ∝ R^p (least squares in log–log over the points with bands)."""
+    ok = np.isfinite(lam)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(R[ok]), np.log(lam[ok]), 1)[0])
+
+
+def markdown(rows, keys, fmt):
+    head = "| " + " | ".join(keys) + " |\n|" + "---|" * len(keys) + "\n"
+    return head + "".join(
+        "| " + " | ".join(fmt.get(k, "{}").format(r[k]) for k in keys) + " |\n" for r in rows
+    )
+
+
+def figures(rows, lines, out: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    R = np.array([r["R"] for r in rows])
+    a = np.array([r["a"] for r in rows])
+    reg = np.array([r["regime"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    colours = {0: "C7", 1: "C0", 2: "C3", 3: "C1", 4: "C4", 5: "k"}
+    for k in np.unique(reg):
+        sel = reg == k
+        ax.scatter(a[sel], R[sel], s=160, marker="s", color=colours[int(k)], label=REGIMES[k])
+    bad = np.array([not r["resolved"] for r in rows])
+    if bad.any():
+        ax.scatter(a[bad], R[bad], s=30, marker="x", color="w", label="mesh limit reached")
+    ax.set_xscale("log")
+    ax.set_yscale("log", base=2)
+    ax.set_xlabel("drive a (c = a)")
+    ax.set_ylabel("drum radius R")
+    ax.set_title("b = 0.9, mean 0: steady state in w = artanh ψ, axial spectrum")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "phase_diagram_aR.png", dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    for label, line in lines.items():
+        Rs = np.array([p["R"] for p in line])
+        lam = np.array([p["wavelength"] for p in line])
+        p = fit_exponent(Rs, lam)
+        ax.plot(Rs, lam, "o-", label=f"{label}: λ* ∝ R^{p:.2f}")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("drum radius R")
+    ax.set_ylabel("λ* = 2π/k*")
+    ax.legend(fontsize=8)
+    ax.set_title("band wavelength of the fastest axial mode (b = 0.9)")
+    fig.tight_layout()
+    fig.savefig(out / "wavelength_R.png", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out/phase_aR")
+    parser.add_argument("--short", action="store_true", help="a coarse grid")
+    parser.add_argument("--tol", type=float, default=0.05, help="relative change of λ₀")
+    parser.add_argument("--max-cells", type=int, default=1 << 14)
+    parser.add_argument("--points", type=int, default=12, help="wavenumbers sampled")
+    parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
+    args = parser.parse_args(argv)
+    out = prepare_folder(args.out, comm)
+    start = time.perf_counter()
+    if args.short:
+        R_values, a_values = [2.0, 8.0, 32.0], [0.01, 0.1, 1.0]
+        line_R = [2.0, 4.0, 8.0]
+    else:
+        R_values = [2.0, 4.0, 8.0, 16.0, 32.0, 64.0]
+        a_values = [0.01, 0.03, 0.1, 0.3, 1.0]
+        line_R = [2.0, 2.83, 4.0, 5.66, 8.0, 11.3, 16.0, 32.0]
+    rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
+    cols = {k: [r[k] for r in rows] for k in rows[0] if k != "regime_name"}
+    write_columns(out / "phase_aR.csv", cols, comm)
+    lines = {}
+    for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
+        line = []
+        for R in line_R:
+            line += sweep([R], [a_of(R)], comm, args.tol, args.max_cells, args.points)
+        lines[label] = line
+    wl = [dict(r, line=label) for label, line in lines.items() for r in line]
+    write_columns(
+        out / "wavelength.csv",
+        {k: [r[k] for r in wl] for k in ("R", "a", "wavelength", "k_star", "sigma_star", "h")},
+        comm,
+    )
+    if comm.rank == 0:
+        keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
+        keys += ["wavelength", "sigma_star", "w_centre", "max_jump_w", "seconds"]
+        fmt = {
+            "h": "{:.4g}",
+            "lambda0": "{:+.4g}",
+            "lambda0_coarser": "{:+.4g}",
+            "wavelength": "{:.4g}",
+            "sigma_star": "{:.3g}",
+            "w_centre": "{:.4g}",
+            "max_jump_w": "{:.3g}",
+            "seconds": "{:.1f}",
+        }
+        text = markdown(rows, keys, fmt)
+        (out / "phase_aR.md").write_text(text)
+        wtext = ""
+        for label, line in lines.items():
+            Rs = np.array([p["R"] for p in line])
+            lam = np.array([p["wavelength"] for p in line])
+            wtext += f"\n{label}: fitted exponent λ* ∝ R^{fit_exponent(Rs, lam):.3f}\n\n"
+            wtext += markdown(
+                line,
+                ["R", "a", "regime_name", "h", "wavelength", "k_star", "sigma_star"],
+                {
+                    "a": "{:.4g}",
+                    "h": "{:.4g}",
+                    "wavelength": "{:.4g}",
+                    "k_star": "{:.4g}",
+                    "sigma_star": "{:.3g}",
+                },
+            )
+        (out / "wavelength.md").write_text(wtext)
+        figures(rows, lines, out)
+        if args.figures:
+            shutil.copy(out / "phase_diagram_aR.png", REPO / "docs/figures/phase_diagram_aR.png")
+            shutil.copy(out / "wavelength_R.png", REPO / "docs/figures/wavelength_R.png")
+        print(text)
+        print(wtext)
+        print(f"wall time {time.perf_counter() - start:.0f} s on {comm.size} rank(s)")
+
+
+if __name__ == "__main__":
+    configure()
+    main()
