@@ -30,7 +30,7 @@ from mpi4py import MPI
 from fem_drum.log import configure, get_logger
 from fem_drum.runfolder import prepare_folder, write_columns
 from fem_drum.scene import Domain, Initial, Model, Scene
-from fem_drum.stability import REGIMES
+from fem_drum.stability import REGIMES, SteadyStateError
 from fem_drum.stability.diagrams import resolved_point
 
 log = get_logger("benchmarks.phase_aR")
@@ -51,22 +51,43 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
     neighbour's state."""
     rows = []
     for R in R_values:
-        guess = None
+        guess, a_prev = None, None
         for a in a_values:
             start = time.perf_counter()
-            r = resolved_point(
-                base_scene(R, a, 0.1),
-                a,
-                B,
-                min(0.1, R / 20),
-                comm,
-                tol=tol,
-                max_cells=max_cells,
-                points=points,
-                guess=guess,
-            )
+            try:
+                r = resolved_point(
+                    base_scene(R, a, 0.1),
+                    a,
+                    B,
+                    start_mesh(R, a),
+                    comm,
+                    tol=tol,
+                    max_cells=max_cells,
+                    points=points,
+                    guess=guess,
+                )
+            except SteadyStateError as exc:
+                log.info(f"R = {R:g}, a = {a:g}: {exc}; walking a up from the last state")
+                try:
+                    walked = walk(R, a_prev, a, start_mesh(R, a), guess, comm)
+                    r = resolved_point(
+                        base_scene(R, a, 0.1),
+                        a,
+                        B,
+                        start_mesh(R, a),
+                        comm,
+                        tol=tol,
+                        max_cells=max_cells,
+                        points=points,
+                        guess=walked,
+                    )
+                except SteadyStateError as exc2:
+                    log.info(f"R = {R:g}, a = {a:g}: {exc2}")
+                    rows.append(missing(R, a, time.perf_counter() - start))
+                    guess = None
+                    continue
             d = r.dispersion
-            guess = (d.x, d.unknown_s)
+            guess, a_prev = (d.x, d.unknown_s), a
             rows.append(
                 {
                     "R": R,
@@ -97,6 +118,48 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
                 f"{row['seconds']:.1f} s"
             )
     return rows
+
+
+def start_mesh(R: float, a: float) -> float:
+    """The first mesh tried: 0.1 (R/20 for small drums), halved until it is below half
+    the interface width 1/√(b + c q) at q = 3R²/4 (the interface of mean 0 lies near
+    x = R/2): Newton from a coarser mesh's state fails for a R² ≳ 190."""
+    h = min(0.1, R / 20)
+    while h > 0.5 / np.sqrt(B + 0.75 * a * R * R):
+        h /= 2
+    return h
+
+
+def walk(R, a_from, a_to, h, guess, comm, steps=8):
+    """The steady state at a_to reached from the one at a_from (``guess``: its (x, w))
+    in ``steps`` geometric steps of a on a uniform mesh h: (x, w)."""
+    if a_from is None or guess is None:
+        raise SteadyStateError(f"no state to walk from to a = {a_to:g}")
+    from fem_drum.stability import SteadySolver
+
+    p = SteadySolver(base_scene(R, a_from, h), comm)
+    xs = p.V.tabulate_dof_coordinates()[:, 0]
+    values = np.interp(xs, *guess)
+    for j in range(1, steps + 1):
+        p.set_parameters(a=a_from * (a_to / a_from) ** (j / steps))
+        p.steady_state(guess_unknown=values)
+        values = p.u.x.array.copy()
+    out = p.gather_unknown()
+    p.destroy()
+    return out
+
+
+def missing(R, a, seconds):
+    """A row for a point without a steady state (none is expected: reported if so)."""
+    nan = float("nan")
+    row = dict.fromkeys(
+        ["h", "cells", "lambda0", "lambda0_coarser", "k_cut", "k_star", "wavelength"], nan
+    )
+    row.update(dict.fromkeys(["sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"], nan))
+    name = "no steady state found"
+    row.update(R=R, a=a, regime=REGIMES.index(name), regime_name=name, resolved=0)
+    row["seconds"] = seconds
+    return row
 
 
 def fit_exponent(R, lam):

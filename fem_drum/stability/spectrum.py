@@ -127,9 +127,8 @@ class RadialStability(SteadySolver):
         comm: MPI.Comm = MPI.COMM_WORLD,
         eps_tol: float = 1e-11,
         unknown: str | None = None,
-        vertices=None,
     ):
-        super().__init__(scene, comm, unknown, vertices)
+        super().__init__(scene, comm, unknown)
         self.eps_tol = eps_tol
         self._scale = None  # left scaling of the pencil's v rows (entropy variable)
         if self.entropy:

@@ -68,51 +68,6 @@ def radial_domain(domain: Domain) -> Domain:
     return dataclasses.replace(domain, L=None, ny=None, nx=nx, mesh_file=None, cell="triangle")
 
 
-def interval_mesh(vertices, interval, comm: MPI.Comm):
-    """A 1D mesh of the radial interval with the given vertex coordinates (sorted, from
-    one end of ``interval`` to the other; rank 0's are used), distributed with shared
-    facets as :func:`fem_drum.discretisation.build_mesh` does."""
-    import basix.ufl
-    from dolfinx import mesh as dmesh
-
-    v = np.asarray(vertices, dtype=float)
-    lo, hi = interval
-    if comm.rank == 0:
-        if v.ndim != 1 or v.size < 3 or np.any(np.diff(v) <= 0):
-            raise ValueError("vertices: at least 3 increasing coordinates")
-        if abs(v[0] - lo) > 1e-12 * (hi - lo) or abs(v[-1] - hi) > 1e-12 * (hi - lo):
-            raise ValueError(f"vertices must run from {lo:g} to {hi:g}")
-        cells = np.stack([np.arange(v.size - 1), np.arange(1, v.size)], axis=1).astype(np.int64)
-        x = v[:, None]
-    else:
-        cells, x = np.empty((0, 2), np.int64), np.empty((0, 1))
-    element = basix.ufl.element("Lagrange", "interval", 1, shape=(1,))
-    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet)
-    return dmesh.create_mesh(comm, cells, x, ufl.Mesh(element), partitioner=partitioner)
-
-
-def graded_vertices(interval, h_coarse: float, regions, h_fine: float, growth: float = 0.1):
-    """Vertices of a radial mesh with spacing h_fine inside the ``regions`` ((lo, hi)
-    pairs) and growing linearly away from them, h = h_fine + growth·distance, up to
-    h_coarse; the last spacing is evened out so that the mesh ends on the interval's
-    end."""
-    lo, hi = interval
-    regions = [(max(lo, a), min(hi, b)) for a, b in regions]
-
-    def spacing(x):
-        d = min((max(a - x, 0.0, x - b) for a, b in regions), default=np.inf)
-        return min(h_coarse, h_fine + growth * d)
-
-    xs = [lo]
-    while xs[-1] < hi:
-        xs.append(xs[-1] + spacing(xs[-1]))
-    xs = np.array(xs)
-    if len(xs) > 2 and hi - xs[-2] < 0.5 * (xs[-2] - xs[-3]):
-        xs = np.delete(xs, -2)  # no sliver cell at the end
-    xs[-1] = hi
-    return xs
-
-
 @dataclass
 class SteadyState:
     """ψ_s (a P_k function on the radial mesh), its chemical potential μ_s = −C and
@@ -146,15 +101,11 @@ class SteadySolver:
         scene: Scene,
         comm: MPI.Comm = MPI.COMM_WORLD,
         unknown: str | None = None,
-        vertices=None,
     ):
         self.scene = scene.dimensionless()
         self.comm = comm
         self.domain = radial_domain(self.scene.domain)
-        if vertices is None:
-            self.mesh = build_mesh(self.domain, comm)
-        else:  # a graded radial mesh (see graded_vertices)
-            self.mesh = interval_mesh(vertices, self.domain.surface.interval, comm)
+        self.mesh = build_mesh(self.domain, comm)
         model = self.scene.model
         self.c_follows_a = model.c is None
         base = Physics.from_scene(model, self.domain)
@@ -244,14 +195,15 @@ class SteadySolver:
         ``guess_unknown``: an array of dof values of the unknown instead (w in the
         entropy variable, where ψ may round to ±1).  When Newton fails, the drive
         (a, c) is ramped up from 0 with halving continuation steps.  ``max_it``
-        (default 40, in w 200: each iteration moves w by at most the cap) bounds each
-        Newton solve.
+        (default 40; in w 1000 from the guess — each iteration moves w by at most the
+        cap, and w_s(0) reaches 300 at a = 1, R = 16 — and 200 per continuation step)
+        bounds each Newton solve.
         """
         mean = self.mean if mean is None else float(mean)
         if not -1 < mean < 1:
             raise ValueError(f"mean = {mean} must lie in (-1, 1)")
         if max_it is None:
-            max_it = 200 if self.entropy else 40
+            max_it = 1000 if self.entropy else 40
         if guess_unknown is not None:
             self._set_unknown(guess_unknown)
         elif guess is not None:
@@ -262,7 +214,7 @@ class SteadySolver:
         result = self._newton_solve(mean, stol, max_it)
         if not result.converged:
             self.u.x.array[:], self.mu = start
-            result = self._continuation(mean, stol, max_it)
+            result = self._continuation(mean, stol, min(max_it, 200) if self.entropy else max_it)
         its = result.iterations
         self._sync_psi()
         self.state = SteadyState(self.psi, self.mu, mean, its, unknown=self.u)
