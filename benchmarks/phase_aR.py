@@ -32,6 +32,7 @@ from fem_drum.runfolder import prepare_folder, write_columns
 from fem_drum.scene import Domain, Initial, Model, Scene
 from fem_drum.stability import REGIMES, SteadyStateError
 from fem_drum.stability.diagrams import resolved_point
+from fem_drum.stability.spectrum import EigenSolveError
 
 log = get_logger("benchmarks.phase_aR")
 REPO = Path(__file__).resolve().parents[1]
@@ -86,6 +87,14 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
                     rows.append(missing(R, a, time.perf_counter() - start))
                     guess = None
                     continue
+                except EigenSolveError as exc2:
+                    log.info(f"R = {R:g}, a = {a:g}: {exc2}")
+                    rows.append(missing(R, a, time.perf_counter() - start, SPECTRUM_FAILED))
+                    continue
+            except EigenSolveError as exc:
+                log.info(f"R = {R:g}, a = {a:g}: {exc}")
+                rows.append(missing(R, a, time.perf_counter() - start, SPECTRUM_FAILED))
+                continue
             d = r.dispersion
             guess, a_prev = (d.x, d.unknown_s), a
             rows.append(
@@ -149,15 +158,19 @@ def walk(R, a_from, a_to, h, guess, comm, steps=8):
     return out
 
 
-def missing(R, a, seconds):
-    """A row for a point without a steady state (none is expected: reported if so)."""
+SPECTRUM_FAILED = "steady state found, spectrum not converged"
+
+
+def missing(R, a, seconds, name="no steady state found"):
+    """A row for a point without a steady state (none is expected: reported if so) or
+    whose eigen solve did not converge."""
     nan = float("nan")
     row = dict.fromkeys(
         ["h", "cells", "lambda0", "lambda0_coarser", "k_cut", "k_star", "wavelength"], nan
     )
     row.update(dict.fromkeys(["sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"], nan))
-    name = "no steady state found"
-    row.update(R=R, a=a, regime=REGIMES.index(name), regime_name=name, resolved=0)
+    index = REGIMES.index(name) if name in REGIMES else -1
+    row.update(R=R, a=a, regime=index, regime_name=name, resolved=0)
     row["seconds"] = seconds
     return row
 
@@ -187,10 +200,11 @@ def figures(rows, lines, out: Path):
     a = np.array([r["a"] for r in rows])
     reg = np.array([r["regime"] for r in rows])
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    colours = {0: "C7", 1: "C0", 2: "C3", 3: "C1", 4: "C4", 5: "k"}
+    colours = {-1: "C8", 0: "C7", 1: "C0", 2: "C3", 3: "C1", 4: "C4", 5: "k"}
     for k in np.unique(reg):
         sel = reg == k
-        ax.scatter(a[sel], R[sel], s=160, marker="s", color=colours[int(k)], label=REGIMES[k])
+        label = REGIMES[k] if k >= 0 else SPECTRUM_FAILED
+        ax.scatter(a[sel], R[sel], s=160, marker="s", color=colours[int(k)], label=label)
     bad = np.array([not r["resolved"] for r in rows])
     if bad.any():
         ax.scatter(a[bad], R[bad], s=30, marker="x", color="w", label="mesh limit reached")
@@ -228,6 +242,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--max-cells", type=int, default=1 << 14)
     parser.add_argument("--points", type=int, default=12, help="wavenumbers sampled")
     parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
+    parser.add_argument("--R", type=float, nargs="+", help="drum radii (default 2 … 64)")
     args = parser.parse_args(argv)
     out = prepare_folder(args.out, comm)
     start = time.perf_counter()
@@ -237,7 +252,10 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     else:
         R_values = [2.0, 4.0, 8.0, 16.0, 32.0, 64.0]
         a_values = [0.01, 0.03, 0.1, 0.3, 1.0]
-        line_R = [2.0, 2.83, 4.0, 5.66, 8.0, 11.3, 16.0, 32.0]
+        line_R = [2.0, 2.8, 4.0, 5.6, 8.0, 11.2, 16.0, 32.0]
+    if args.R:
+        R_values = args.R
+        line_R = [R for R in line_R if R <= max(args.R)]
     rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
     cols = {k: [r[k] for r in rows] for k in rows[0] if k != "regime_name"}
     write_columns(out / "phase_aR.csv", cols, comm)
