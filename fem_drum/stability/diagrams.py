@@ -10,9 +10,12 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
+from fem_drum.log import get_logger
 from fem_drum.scene import Scene
 from fem_drum.stability.spectrum import REGIMES, RadialStability
 from fem_drum.stability.steady import SteadyStateError
+
+_log = get_logger("stability.diagrams")
 
 
 # ------------------------------------------------------------------ phase diagram
@@ -70,18 +73,21 @@ def phase_diagram(
     comm: MPI.Comm = MPI.COMM_WORLD,
     points: int = 16,
     progress=None,
+    unknown: str | None = None,
 ) -> PhaseDiagram:
     """Classify every (a, b) of the grid at the scene's drum (R, mesh, c/d/e, mean).
 
     For each b the steady state is continued in a (ascending), each point starting
-    Newton from its neighbour; a point where none is found (saturation: 1 − |ψ_s|
-    below what double precision resolves) is marked "no steady state found".
+    Newton from its neighbour; a point where none is found is marked "no steady state
+    found" — with the ψ unknown, saturated states (1 − |ψ_s| below what double
+    precision resolves); ``unknown = "w"`` (or the scene's ``model.formulation =
+    "entropy"``) solves in w = artanh ψ, which carries them.
     ``points`` wavenumbers sample the unstable band before k* is refined;
     ``progress(i, n)`` is called after each b row.
     """
     a_values = np.sort(np.asarray(a_values, dtype=float))
     b_values = np.asarray(b_values, dtype=float)
-    prob = RadialStability(scene, comm)
+    prob = RadialStability(scene, comm, unknown=unknown)
     shape = (b_values.size, a_values.size)
     out = {n: np.full(shape, np.nan) for n in _DIAGRAM_FIELDS}
     regime = np.zeros(shape, dtype=int)
@@ -90,13 +96,13 @@ def phase_diagram(
         for j, a in enumerate(a_values):
             prob.set_parameters(a=a, b=b)
             try:
-                state = prob.steady_state(guess=guess)
+                state = prob.steady_state(guess_unknown=guess)
             except SteadyStateError:
                 regime[i, j] = REGIMES.index("no steady state found")
                 guess = None
                 continue
             prob.stabilise()
-            guess = state.psi.x.array.copy()
+            guess = state.unknown.x.array.copy()
             d = prob.dispersion(points=points)
             regime[i, j] = REGIMES.index(d.regime)
             out["sigma_star"][i, j] = d.sigma_star if d.k_cut > 0 else np.nan
@@ -110,24 +116,26 @@ def phase_diagram(
     return PhaseDiagram(a=a_values, b=b_values, R=prob.domain.R, regime=regime, **out)
 
 
-def critical_drives(scene: Scene, b: float, a_values, comm: MPI.Comm = MPI.COMM_WORLD):
+def critical_drives(
+    scene: Scene, b: float, a_values, comm: MPI.Comm = MPI.COMM_WORLD, unknown: str | None = None
+):
     """The drives a_c at contrast b where axial bands appear or disappear: the roots of
     λ₀(a) = λ_min(f″(ψ_s) − ∂²ₓ) along the radially stable branch, bracketed by sign
     changes on ``a_values`` (up to the first a without a steady state), refined to
     1e-7 by Brent's method (each evaluation a Newton solve from the nearest state)."""
     from scipy.optimize import brentq
 
-    prob = RadialStability(scene, comm)
+    prob = RadialStability(scene, comm, unknown=unknown)
     a_values = np.sort(np.asarray(a_values, dtype=float))
     lam, states, guess = [], [], None
     for a in a_values:
         prob.set_parameters(a=a, b=b)
         try:
-            prob.steady_state(guess=guess)
+            prob.steady_state(guess_unknown=guess)
         except SteadyStateError:
             break
         prob.stabilise()
-        guess = prob.psi.x.array.copy()
+        guess = prob.u.x.array.copy()
         states.append(guess)
         lam.append(prob.lambda0())
     lam = np.array(lam)
@@ -136,7 +144,7 @@ def critical_drives(scene: Scene, b: float, a_values, comm: MPI.Comm = MPI.COMM_
 
         def f(a, j=j):
             prob.set_parameters(a=a, b=b)
-            prob.steady_state(guess=states[j])
+            prob.steady_state(guess_unknown=states[j])
             prob.stabilise()
             return prob.lambda0()
 
@@ -153,3 +161,73 @@ def periodic_modes(problem: RadialStability, L: float, k_cut: float) -> dict:
     n = np.arange(1, n_max + 1)
     k = 2 * math.pi * n / L
     return {"n": n, "k": k, "sigma": np.array([problem.sigma_max(kk) for kk in k])}
+
+
+# ------------------------------------------------------------- resolved radial meshes
+@dataclass
+class ResolvedPoint:
+    """One (a, R) point on the coarsest uniform radial mesh that resolves its spectrum:
+    h halved until λ₀ (and so k_c) changes by less than ``tol`` and the regime stays."""
+
+    a: float
+    R: float
+    h: float
+    converged: bool
+    lambda0: list  # λ₀ on each mesh tried (h0, h0/2, …)
+    dispersion: object  # the Dispersion on the last mesh
+    mu: float
+    w_centre: float  # w_s(0) (ψ_s(0) = tanh of it)
+
+
+def resolved_point(
+    scene: Scene,
+    a: float,
+    b: float,
+    h0: float,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    tol: float = 1e-3,
+    max_cells: int = 1 << 16,
+    points: int = 12,
+    guess=None,
+) -> ResolvedPoint:
+    """The steady state in w and its axial spectrum at (a, b) on the scene's drum, the
+    uniform radial mesh halved from h0 until λ₀ changes by less than ``tol``·max(1, |λ₀|)
+    between two meshes, with the same sign (at a saturated core's edge w_s jumps
+    within a cell and the P1 pencil has spurious modes there, localised at the jump,
+    until h is small enough: at a = 0.03, R = 32 h ≤ 0.00625, docs/stability.md), or
+    ``max_cells`` is reached (``converged = False``).  ``guess``: (x, w) of a nearby state."""
+    R = scene.domain.R
+    h, lams = h0, []
+    while True:
+        cells = round(2 * scene.domain.surface.half_width / h)
+        dom = dataclasses.replace(scene.domain, h=h, nx=None)
+        prob = RadialStability(dataclasses.replace(scene, domain=dom), comm, unknown="w")
+        prob.set_parameters(a=a, b=b)
+        xs = prob.V.tabulate_dof_coordinates()[:, 0]
+        state = prob.steady_state(guess_unknown=None if guess is None else np.interp(xs, *guess))
+        guess = prob.gather_unknown()
+        lams.append(prob.lambda0())  # the resolution test; the full spectrum at the end
+        _log.info(
+            f"a = {a:g}, R = {R:g}, h = {h:g}: λ₀ = {lams[-1]:+.6g}, "
+            f"{state.iterations} Newton iterations"
+        )
+        done = (
+            len(lams) > 1
+            and abs(lams[-1] - lams[-2]) < tol * max(1.0, abs(lams[-1]))
+            and (lams[-1] < 0) == (lams[-2] < 0)
+        )
+        if done or 2 * cells > max_cells:
+            d = prob.dispersion(points=points)
+            prob.destroy()
+            return ResolvedPoint(
+                a=a,
+                R=R,
+                h=h,
+                converged=done,
+                lambda0=list(lams),
+                dispersion=d,
+                mu=state.mu,
+                w_centre=float(np.interp(0.0, *guess)),
+            )
+        prob.destroy()
+        h /= 2
