@@ -325,3 +325,52 @@ def test_aR_phase_diagram_in_w_has_no_missing_cells():
         pd = phase_diagram(scene(R=R, h=h), [0.03, 0.5], [B], comm, points=6)
         assert np.all(pd.regime != missing), (R, pd.regime)
         assert np.all(np.isfinite(pd.lambda0))
+
+
+@pytest.mark.mpi
+def test_the_transient_from_a_homogeneous_start_lands_on_the_steady_state(comm):
+    """Issue 15, item 5 (iii): a = 0.5, R = 4 from ψ₀ = 0 (no noise), adaptive with the
+    default tolerances: the two saturated domains that form first merge near
+    t ≈ 9·10³ (docs/stability.md, "Strong segregation: coverage") and by t = 10⁶ the
+    run is on the steady state Newton finds in w for the same discrete problem
+    ("auto" picks w for both): max |Δψ| = 1.5e-8, |Δw| = 3.2e-7 measured, against
+    ≈ 1e-3 between two discretisations (the FD reference) — so the bound 1e-6 in ψ
+    tells the two apart.  What is left decays at the rate of the saturated core's
+    mobility, 1 − ψ_s(0)² ≈ 2.4e-9: |Δw| 3.24e-7 → 3.14e-7 → 2.37e-7 at t = 10⁶, 10⁷,
+    10⁸ (measured), so the gap must shrink from 10⁶ to 10⁸, slowly — physics, not a
+    stalled solver."""
+    from fem_drum.scene import Time
+
+    sc = Scene(
+        domain=Domain(R=4.0, h=0.1),
+        model=Model(a=0.5, b=B),
+        initial=Initial(mean=0.0, amplitude=0.0),
+        time=Time(dt=0.01, t_end=1e8, adaptive=True),
+    )
+    p = SteadySolver(sc, comm)
+    assert p.unknown == "w"
+    state = p.steady_state()
+    x_s, w_s = p.gather_unknown()
+    sim = Simulation(sc, comm)
+    assert sim.formulation.name == "entropy"  # "auto" picks w here
+    gaps = []
+    for t in (1e6, 1e8):
+        sim.advance(t)
+        x, w_t = sim.gather("w")
+        x = np.asarray(x).reshape(w_t.size, -1)[:, 0]
+        np.testing.assert_allclose(x, x_s, atol=1e-12)
+        mu_t = sim.gather("mu")[1]
+        gaps.append(np.max(np.abs(w_t - w_s)))
+        if comm.rank == 0:
+            print(
+                f"\nt = {t:g} vs Newton: max |Δw| = {gaps[-1]:.2e}, "
+                f"|Δψ| = {np.max(np.abs(np.tanh(w_t) - np.tanh(w_s))):.2e}, "
+                f"|Δμ| = {np.max(np.abs(mu_t - state.mu)):.2e}"
+            )
+        assert np.max(np.abs(np.tanh(w_t) - np.tanh(w_s))) < 1e-6
+        assert np.max(np.abs(mu_t - state.mu)) < 1e-6
+    sim.close()
+    assert gaps[1] < gaps[0]
+    core = 1 - np.tanh(np.max(w_s)) ** 2
+    assert gaps[1] > gaps[0] * np.exp(-10 * core * (1e8 - 1e6))  # no faster than that
+    p.destroy()

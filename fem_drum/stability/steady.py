@@ -44,6 +44,7 @@ from fem_drum.discretisation import build_mesh, quadrature_degree
 from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation, sech2
 from fem_drum.physics import Physics
 from fem_drum.scene import Domain, Scene
+from fem_drum.scene.formulation import choose_formulation
 from fem_drum.solver import NewtonSolver
 
 # MUMPS for the saddle-point systems (bordered Newton matrix, A − τB): zero diagonal
@@ -116,9 +117,11 @@ class SteadySolver:
         self.dx = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": self.qdeg})
         self.V = fem.functionspace(self.mesh, ("Lagrange", deg))
         self.x = ufl.SpatialCoordinate(self.mesh)[0]
-        # the unknown: "w" = artanh ψ for the entropy formulation (or when asked), else ψ
+        # the unknown: "w" = artanh ψ for the entropy formulation (or when asked), else ψ;
+        # "auto" is resolved by the time stepper's rule (fem_drum.scene.formulation)
         if unknown is None:
-            unknown = "w" if model.formulation == EntropyFormulation.name else "psi"
+            chosen = choose_formulation(self.scene).name
+            unknown = "w" if chosen == EntropyFormulation.name else "psi"
         if unknown not in ("psi", "w"):
             raise ValueError(f"unknown = {unknown!r}: 'psi' or 'w'")
         self.unknown = unknown
