@@ -32,6 +32,8 @@ from fem_drum.scene.presets import ACCURACY_PRESETS
 # the names of fem_drum.formulations.FORMULATIONS (kept here: the scene imports no UFL),
 # and "auto": the choice of fem_drum.scene.formulation.choose_formulation
 FORMULATION_NAMES = ("auto", "artanh", "log_free", "entropy")
+# initial.start: the homogeneous mixture (mean + noise) or the steady radial state + noise
+INITIAL_STARTS = ("mixture", "radial_steady")
 # the largest length a scene may give: q = R² and the mesh coordinates stay finite
 MAX_LENGTH = 1e150
 _PETSC_KEY = re.compile(r"-?[A-Za-z][A-Za-z0-9_]*")
@@ -197,6 +199,14 @@ class Model:
 class Initial:
     """The initial mixture: ``mean`` plus uniform noise of half-width ``amplitude``.
 
+    ``start = "radial_steady"``: instead of the homogeneous mixture, the steady radial
+    state ψ_s(x) of the scene (:class:`fem_drum.stability.SteadySolver` on the radial
+    interval, in the unknown of the scene's formulation, with ⟨ψ_s⟩ = ``mean``), the
+    same at every y, plus the noise added to w = artanh ψ: ψ₀ = tanh(w_s + δ), δ the
+    noise of half-width ``amplitude``, then shifted by a constant (in w) to the exact
+    mean.  The perturbation of ψ is sech² w_s δ: it sits at the interfaces, where the
+    axial instability grows, and vanishes in saturated cores.
+
     The noise is a function of position, not of the mesh or of the MPI layout: values
     drawn from a seeded counter-based hash on a lattice of spacing ``noise_dx``
     (default: the mesh size), interpolated (multi)linearly.  A user ``function``
@@ -208,6 +218,7 @@ class Initial:
     seed: int = 0
     noise_dx: float | None = None
     function: Callable | None = field(default=None, compare=False)
+    start: str = "mixture"
 
     def __post_init__(self):
         finite("initial.mean", self.mean)
@@ -227,6 +238,13 @@ class Initial:
             positive("initial.noise_dx", self.noise_dx)
         if self.function is not None and not callable(self.function):
             fail("initial.function", self.function, "must be callable f(x) -> values")
+        choice("initial.start", self.start, INITIAL_STARTS)
+        if self.start == "radial_steady" and self.function is not None:
+            fail(
+                "initial.start",
+                self.start,
+                "a user initial.function replaces the start; give one or the other",
+            )
 
     def evaluate(self, x: np.ndarray, domain: Domain) -> np.ndarray:
         """ψ₀ at points ``x`` (shape (3, n), or (dim, n)) of the drum ``domain``."""

@@ -150,8 +150,70 @@ class Simulation:
         self.t = 0.0
         self.records: list[StepRecord] = []
         init = scene.initial  # mean + noise: shifted to the exact mean on the mesh
-        mean = init.mean if init.function is None and init.amplitude > 0 else None
-        self.set_initial(lambda x: init.evaluate(x, scene.domain), mean=mean)
+        if init.start == "radial_steady":
+            self.set_initial_unknown(self._radial_steady_start(), mean=init.mean)
+        else:
+            mean = init.mean if init.function is None and init.amplitude > 0 else None
+            self.set_initial(lambda x: init.evaluate(x, scene.domain), mean=mean)
+
+    def _radial_steady_start(self):
+        """w₀(x) = w_s(x) + noise (``initial.start = "radial_steady"``): the steady radial
+        state of the scene, found by :class:`~fem_drum.stability.SteadySolver` in the
+        unknown of this run's formulation (ψ or w) on the radial interval with the same
+        cells across, on each rank alone (the same 1D problem everywhere: the start
+        does not depend on the partition), as a function of x that adds the noise in w."""
+        from fem_drum.scene.formulation import resolved
+        from fem_drum.stability.steady import SteadySolver
+
+        scene, init = self.scene, self.scene.initial
+        unknown = "w" if self.formulation.unknown == "w" else "psi"
+        solver = SteadySolver(resolved(scene, self.formulation.name), MPI.COMM_SELF, unknown)
+        try:
+            state = solver.steady_state()
+            xs, us = solver.gather(state.unknown)
+        finally:
+            solver.destroy()
+        ws = us if unknown == "w" else np.arctanh(us)
+        noisy = init.amplitude > 0
+
+        def w0(x):
+            w = np.interp(x[0], xs, ws)
+            if noisy:
+                w = w + (init.evaluate(x, scene.domain) - init.mean)
+            return w
+
+        return w0
+
+    def set_initial_unknown(self, w0, mean: float):
+        """Start from w₀ = artanh ψ₀ given as a function of x (states as saturated as w
+        holds), shifted to the exact mean: ψ forms take ψ₀ = tanh w₀ through
+        :meth:`set_initial` (its interpolant shifted by a constant in ψ); the entropy
+        form takes w₀ + c with the constant c that makes its ∫ tanh(w₀ + c) =
+        mean·|Ω| (Newton on c; the shift in ψ is then sech² w₀ c, nothing in a
+        saturated core)."""
+        import ufl
+
+        disc, form = self.disc, self.formulation
+        w = fem.Function(disc.psi_space)
+        w.interpolate(w0)
+        if form.unknown == "psi":
+            psi = fem.Function(disc.psi_space)
+            psi.x.array[:] = np.tanh(w.x.array)
+            self.set_initial(psi, mean=mean)
+            return
+        c = fem.Constant(self.mesh, 0.0)
+        mass = fem.form(ufl.tanh(w + c) * disc.dx)
+        slope = fem.form((1 - ufl.tanh(w + c) ** 2) * disc.dx)
+        target = mean * disc.volume
+        for _ in range(50):
+            m = self.comm.allreduce(fem.assemble_scalar(mass), op=MPI.SUM)
+            d = self.comm.allreduce(fem.assemble_scalar(slope), op=MPI.SUM)
+            step = (m - target) / d
+            c.value = float(c.value) - step
+            if abs(step) < 1e-14 * max(1.0, abs(float(c.value))):
+                break
+        w.x.array[:] += float(c.value)
+        self._start_from_unknown(w)
 
     def _global_max(self, values: np.ndarray) -> np.ndarray:
         out = np.empty_like(values)
@@ -206,10 +268,15 @@ class Simulation:
         guess)."""
         disc, form = self.disc, self.formulation
         psi0 = disc.interpolate_psi(f, mean)
-        grad = None
         if form.unknown != "psi":
             psi0.x.array[:] = form.unknown_of(psi0.x.array)  # now the unknown
-            grad = form.gradient_psi(psi0)
+        self._start_from_unknown(psi0)
+
+    def _start_from_unknown(self, psi0: fem.Function) -> None:
+        """The state ← the unknown ``psi0`` (ψ, or w) and the consistent μ₀; history and
+        records start afresh."""
+        disc, form = self.disc, self.formulation
+        grad = form.gradient_psi(psi0) if form.unknown != "psi" else None
         mu0 = disc.project_mu(psi0, form.mu_source(psi0, disc.x), grad_psi=grad)
         disc.set_state(psi0.x.array, mu0.x.array)
         # ψₙ is the interpolant itself (also on slaves of the periodic constraint)
