@@ -39,8 +39,13 @@ class RankZeroFilter(logging.Filter):
 
 
 def get_logger(name: str = "") -> logging.Logger:
-    """The ``fem_drum`` logger, or its child ``fem_drum.<name>``."""
-    return logging.getLogger(f"{LOGGER_NAME}.{name}" if name else LOGGER_NAME)
+    """The ``fem_drum`` logger, or its child ``fem_drum.<name>``, with a rank-0 filter
+    of its own: also a library user who never calls :func:`configure` (Python's
+    last-resort handler) sees each warning once under ``mpirun``, not once per rank."""
+    logger = logging.getLogger(f"{LOGGER_NAME}.{name}" if name else LOGGER_NAME)
+    if not any(isinstance(f, RankZeroFilter) for f in logger.filters):
+        logger.addFilter(RankZeroFilter())
+    return logger
 
 
 def configure(verbosity: int = 0, stream=None) -> logging.Logger:

@@ -84,3 +84,24 @@ def test_without_dolfinx_the_error_says_how_to_get_it(statement):
     assert proc.returncode != 0
     assert "fem-drum needs DOLFINx >= 0.9" in proc.stderr, proc.stderr
     assert "scripts/fenicsx-env" in proc.stderr
+
+
+def test_library_warnings_print_once_under_mpirun():
+    """A script that never calls fem_drum.log.configure gets Python's last-resort
+    handler; under mpirun a warning from fem-drum must still appear once, not once per
+    rank (records marked all_ranks excepted)."""
+    code = (
+        "from fem_drum.log import get_logger\n"
+        "get_logger('simulation').warning('once only')\n"
+        "get_logger('simulation').warning('every rank', extra={'all_ranks': True})\n"
+    )
+    proc = subprocess.run(
+        ["mpirun", "-n", "2", sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("once only") == 1, proc.stderr
+    assert proc.stderr.count("every rank") == 2, proc.stderr
