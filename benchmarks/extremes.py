@@ -115,8 +115,13 @@ CASES = [
     Case("L4cells", "2D, L = 4 cells, bands cannot fit", domain={"L": 2.0, "h": 0.5}),
     Case("2D-b3", "2D, strong phase separation", domain={"L": 32.0, "h": 0.25},
          model={"b": 3.0}, slow=True),
-    Case("2D-amp0.999", "2D, initial values within 1e-3 of ±1", domain={"L": 32.0, "h": 0.25},
-         initial={"amplitude": 0.999}, slow=True),
+    # 0.999 itself is refused in 2D since issue 17: the shift of ψ₀ to the exact mean
+    # (of the size of amplitude/√(lattice points)) would push it out of (−1, 1)
+    Case("2D-amp0.98", "2D, initial values within 2e-2 of ±1", domain={"L": 32.0, "h": 0.25},
+         initial={"amplitude": 0.98}, slow=True),
+    Case("2D-amp0.999", "2D, noise 0.999: refused, the exact mean would leave (−1, 1)",
+         domain={"L": 32.0, "h": 0.25}, initial={"amplitude": 0.999}, slow=True,
+         expect="refused", because="initial.amplitude is not allowed"),
     Case("2D-dt1e4", "2D, fixed Δt = 1e4", domain={"L": 32.0, "h": 0.5},
          time={"dt": 1e4, "t_end": 1e5, "adaptive": False, "dt_max": None}, slow=True),
 ]
@@ -153,7 +158,10 @@ def run_fem(case: Case, comm=MPI.COMM_WORLD) -> Outcome:
         scene = case.scene()
     except SceneError as exc:
         return Outcome("refused", str(exc))
-    sim = Simulation(scene, comm)
+    try:  # what only the discretised scene can tell (ψ₀ shifted to the exact mean)
+        sim = Simulation(scene, comm)
+    except SceneError as exc:
+        return Outcome("refused", str(exc))
     status, message = "held", ""
     try:
         sim.advance(scene.time.t_end)
