@@ -87,8 +87,6 @@ TS_DEFAULTS = {
     "ts_adapt_wnormtype": "infinity",
     "snes_type": "newtonls",
 }
-# most Newton shifts of w that restore ∫ tanh w after a TS step (entropy form)
-MASS_SHIFTS = 4
 # most rejections of one step before TS gives up (each at least halves Δt)
 MAX_REJECTIONS = 60
 _TS_KEY = re.compile(r"(ts|snes)_.*")
@@ -369,12 +367,8 @@ class TSSimulation(Simulation):
     def _conserve(self, target: float) -> None:
         """Shift w by the constant that restores ∫ tanh w = target (entropy form): the
         TS step changes it by its time error, not by Newton's tolerance as the
-        formulation's own steps do, so the one Newton step of
-        :meth:`Simulation._restore_mass` is repeated until the shift is at rounding."""
-        for _ in range(MASS_SHIFTS):
-            self._restore_mass(target)
-            if not abs(self.last_mass_shift) > 1e-15:
-                break
+        formulation's own steps do, hence :meth:`Simulation._restore_mass_exactly`."""
+        self._restore_mass_exactly(target)
         self.u.x.petsc_vec.copy(self.X)
 
     # --------------------------------------------------------- checkpoints

@@ -49,6 +49,9 @@ from fem_drum.timestepping.controller import ControllerSettings, StepController
 from fem_drum.timestepping.schemes import make_scheme
 
 log = get_logger("simulation")
+# constant shifts of the unknown at most, to restore ∫ψ where it changed by more than
+# Newton's tolerance (each is one Newton step on the shift)
+MASS_SHIFTS = 4
 
 
 class StepFailure(RuntimeError):
@@ -189,10 +192,8 @@ class Simulation:
         holds), shifted to the exact mean: ψ forms take ψ₀ = tanh w₀ through
         :meth:`set_initial` (its interpolant shifted by a constant in ψ); the entropy
         form takes w₀ + c with the constant c that makes its ∫ tanh(w₀ + c) =
-        mean·|Ω| (Newton on c; the shift in ψ is then sech² w₀ c, nothing in a
-        saturated core)."""
-        import ufl
-
+        mean·|Ω| (:meth:`_restore_mass_exactly`; the shift in ψ is then sech² w₀ c,
+        nothing in a saturated core)."""
         disc, form = self.disc, self.formulation
         w = fem.Function(disc.psi_space)
         w.interpolate(w0)
@@ -201,18 +202,9 @@ class Simulation:
             psi.x.array[:] = np.tanh(w.x.array)
             self.set_initial(psi, mean=mean)
             return
-        c = fem.Constant(self.mesh, 0.0)
-        mass = fem.form(ufl.tanh(w + c) * disc.dx)
-        slope = fem.form((1 - ufl.tanh(w + c) ** 2) * disc.dx)
-        target = mean * disc.volume
-        for _ in range(50):
-            m = self.comm.allreduce(fem.assemble_scalar(mass), op=MPI.SUM)
-            d = self.comm.allreduce(fem.assemble_scalar(slope), op=MPI.SUM)
-            step = (m - target) / d
-            c.value = float(c.value) - step
-            if abs(step) < 1e-14 * max(1.0, abs(float(c.value))):
-                break
-        w.x.array[:] += float(c.value)
+        self.u.x.array[disc.psi_map] = w.x.array  # the formulation's ∫ψ reads u
+        self._restore_mass_exactly(mean * disc.volume)
+        w.x.array[:] = self.u.x.array[disc.psi_map]
         self._start_from_unknown(w)
 
     def _global_max(self, values: np.ndarray) -> np.ndarray:
@@ -431,6 +423,15 @@ class Simulation:
         self.last_mass_shift = c
         if c != 0.0 and np.isfinite(c):
             self.u.x.array[self.disc.psi_map] += c  # owned, ghosts and slaves alike
+
+    def _restore_mass_exactly(self, target: float) -> None:
+        """:meth:`_restore_mass` repeated until the shift is at rounding, for changes of
+        ∫ψ larger than Newton's tolerance (a PETSc TS step's time error, a start
+        shifted to its mean)."""
+        for _ in range(MASS_SHIFTS):
+            self._restore_mass(target)
+            if not abs(self.last_mass_shift) > 1e-15:
+                break
 
     def _energy_rose(self, rise: float, step: float) -> None:
         """A formulation without an exact discrete energy law let F rise: not a
