@@ -65,10 +65,11 @@ log = get_logger("demos.coarsening")
 # ## The scene
 #
 # The Fig. 4 drum (R = 4, h = 0.5, a = 0.03, b = 0.9, an equal mixture with noise of
-# amplitude 0.05) with a longer axis and the `draft` accuracy preset of the adaptive
-# time stepping (tol = 1e-3, rtol = 1e-2, $\Delta t \le 50$, the settings of
-# `scenes/fig4_axial.toml`). The fields are written at 8 times spaced geometrically
-# from t = 1000 (the break-up) to the end; the scene file goes into the output folder,
+# amplitude 0.05) with a longer axis and the adaptive backward Euler steps of
+# `scenes/fig4_axial.toml` (tol = 1e-3, rtol = 1e-2, $\Delta t \le 50$: the settings
+# the coarsening laws below were measured with; `accuracy = "draft"` would now choose
+# BDF2, which times the break-up ten times more accurately). The fields are written at
+# 8 times spaced geometrically from t = 1000 (the break-up) to the end; the scene file goes into the output folder,
 # and each run of the ensemble gets the next seed.
 
 SCENE = """# written by demos/coarsening.py
@@ -84,7 +85,10 @@ seed = 1
 [time]
 dt = 0.05
 t_end = {t_end}
-accuracy = "draft"
+adaptive = true
+tol = 1e-3
+rtol = 1e-2
+dt_max = 50.0
 [output]
 times = {times}
 checkpoint_wall = 120.0

@@ -158,7 +158,7 @@ def test_scene_accepts_bdf2_and_refuses_bad_combinations():
     with pytest.raises(SceneError, match="time.scheme"):
         Time(scheme="bdf3")
     with pytest.raises(SceneError, match="time.accuracy"):
-        Time(scheme="bdf2", accuracy="draft")
+        Time(scheme="theta", accuracy="draft")
     with pytest.raises(SceneError, match="time.adaptive"):
         Time(scheme="theta", adaptive=True)
 

@@ -224,6 +224,29 @@ def test_scene_options_and_refusals(options):
         radial(MPI.COMM_SELF, scheme="petsc")
 
 
+def test_ts_and_snes_options_with_fem_drums_own_schemes(options, caplog):
+    """With backward Euler or BDF2 fem-drum's Newton runs: a scene's snes_*/ts_* key is
+    refused before the run, naming it and the scheme it needs; a command-line one gets a
+    warning at the start (PETSc's end-of-run report would come only after the run)."""
+    for scheme in ("backward_euler", "bdf2"):
+        bad = Scene(
+            domain=Domain(R=R, h=0.5),
+            time=Time(scheme=scheme),
+            solver=Solver(petsc={"snes_type": "newtonls", "ksp_type": "preonly"}),
+        )
+        with pytest.raises(PetscOptionError, match=r"scene.solver.petsc.snes_type is not allowed"):
+            Simulation(bad, MPI.COMM_SELF)
+    options("fem_drum_snes_linesearch_type", "bt")
+    logger = logging.getLogger("fem_drum")
+    logger.addHandler(caplog.handler)
+    try:
+        with caplog.at_level("WARNING", logger="fem_drum"):
+            radial(MPI.COMM_SELF, scheme="bdf2").close()
+    finally:
+        logger.removeHandler(caplog.handler)
+    assert "-fem_drum_snes_linesearch_type: PETSc's TS and SNES options act" in caplog.text
+
+
 def test_states_outside_the_bounds_are_a_domain_error(options):
     """An IFunction at ψ outside (−1, 1) flags SNES's function domain error; a run whose
     first large steps overshoot (a = 0.1: ψ → 0.99) is retried smaller and ends inside."""

@@ -276,21 +276,23 @@ class Time:
     the relative part keeps slow growth and coarsening rates right), between ``dt_min`` and
     ``dt_max``.
 
-    ``accuracy`` names a preset of (adaptive, tol, rtol, dt_max) measured on the
-    speed/accuracy frontier (docs/performance.md): ``"draft"``, ``"default"``,
-    ``"reference"``; values given explicitly in the same section win.
+    ``accuracy`` names a preset of (scheme, adaptive, tol, rtol, dt_max), each the
+    fastest setting measured to keep a promised error (:mod:`fem_drum.scene.presets`,
+    docs/performance.md): ``"draft"``, ``"default"``, ``"reference"``; values given
+    explicitly in the same section win (and void the promise).  Presets are applied by
+    :meth:`Scene.from_dict` (TOML scenes, ``--set``).
 
     ``scheme``: ``"backward_euler"`` (default), ``"theta"`` (fixed steps) or ``"bdf2"``
     (variable-step BDF2, second order, L-stable, started by one backward Euler step of
     ``dt``; adaptive with its own error estimate and a PI controller, the same ``tol``
-    and ``rtol`` — :mod:`fem_drum.timestepping.controller`).  The presets were measured
-    for backward Euler and are refused with ``"bdf2"``.
+    and ``rtol`` — :mod:`fem_drum.timestepping.controller`).
 
     ``scheme = "petsc"`` hands the semi-discrete system to PETSc TS
     (:mod:`fem_drum.timestepping.petsc_ts`): ``tol`` is TS's absolute tolerance on ψ
     (μ excluded), ``adaptive`` chooses ``ts_adapt_type`` basic or none, ``dt`` is the
     first (or fixed) step, ``dt_min``/``dt_max`` its limits; ``rtol`` and ``theta`` are
-    not used and ``accuracy`` is refused.
+    not used and ``accuracy`` is refused (as with ``"theta"``: the presets are adaptive
+    steps of fem-drum's own schemes).
     """
 
     dt: float = 0.01
@@ -326,25 +328,25 @@ class Time:
             fail(
                 "time.accuracy",
                 self.accuracy,
-                'the presets are measured for "backward_euler"; with scheme = "petsc" '
+                'the presets are measured for fem-drum\'s own schemes; with scheme = "petsc" '
                 "set time.tol (PETSc TS's absolute tolerance on ψ) instead",
             )
         finite("time.theta", self.theta)
         if not 0.5 <= self.theta <= 1:
             fail("time.theta", self.theta, "must lie in [0.5, 1]")
+        if self.scheme == "theta" and self.accuracy is not None:
+            fail(
+                "time.accuracy",
+                self.accuracy,
+                'the presets take adaptive steps; with scheme = "theta" (fixed steps) give '
+                "time.dt instead",
+            )
         if self.scheme == "theta" and self.adaptive:
             fail(
                 "time.adaptive",
                 self.adaptive,
                 'the error control is for "backward_euler" and "bdf2"; the θ-method takes '
                 "fixed steps",
-            )
-        if self.scheme == "bdf2" and self.accuracy is not None:
-            fail(
-                "time.accuracy",
-                self.accuracy,
-                'the presets are measured for scheme = "backward_euler" (docs/performance.md); '
-                'with "bdf2" give time.tol and time.rtol',
             )
 
 

@@ -30,6 +30,7 @@ for the ψ forms).
 
 from __future__ import annotations
 
+import re
 import time as _time
 from dataclasses import asdict, dataclass
 
@@ -45,10 +46,41 @@ from fem_drum.physics import Physics
 from fem_drum.scene import Scene
 from fem_drum.scene.formulation import choose_formulation
 from fem_drum.solver import MPCAssembler, NewtonSolver, PlainAssembler, RowScaling
+from fem_drum.solver.linear import PetscOptionError
 from fem_drum.timestepping.controller import ControllerSettings, StepController
 from fem_drum.timestepping.schemes import make_scheme
 
 log = get_logger("simulation")
+
+# PETSc's TS and SNES options: they act with time.scheme = "petsc" only
+_TS_OPTION = re.compile(r"-?(fem_drum_)?(ts|snes)_.*")
+
+
+def _refuse_nonlinear_options(petsc_options: dict, scheme: str) -> None:
+    """With fem-drum's own schemes Newton is fem-drum's (solver.stol, atol, max_it,
+    jacobian; it keeps ψ inside (−1, 1) and caps |δw|): a ``ts_*``/``snes_*`` key of the
+    scene is refused before the run, naming it; such a command-line option gets a
+    warning now rather than only PETSc's unused-option report at the end."""
+    keys = [k for k in petsc_options if _TS_OPTION.fullmatch(str(k))]
+    if keys:
+        names = ", ".join(f"scene.solver.petsc.{k}" for k in keys)
+        raise PetscOptionError(
+            f"{names} is not allowed with time.scheme = {scheme!r}: PETSc's TS and SNES "
+            'options act with time.scheme = "petsc"; fem-drum\'s own schemes run its '
+            "Newton, set by solver.stol, atol, max_it and jacobian"
+        )
+    from petsc4py import PETSc
+
+    given = sorted(k for k in PETSc.Options().getAll() if re.fullmatch(r"fem_drum_(ts|snes)_.*", k))
+    if given:
+        log.warning(
+            '%s: PETSc\'s TS and SNES options act with time.scheme = "petsc" only; '
+            "time.scheme = %r runs fem-drum's Newton (solver.stol, atol, max_it, jacobian)",
+            ", ".join("-" + k for k in given),
+            scheme,
+        )
+
+
 # constant shifts of the unknown at most, to restore ∫ψ where it changed by more than
 # Newton's tolerance (each is one Newton step on the shift)
 MASS_SHIFTS = 4
@@ -100,6 +132,8 @@ class Simulation:
         self.scene, self.comm = scene, comm
         if petsc_options is None:
             petsc_options = dict(scene.solver.petsc)
+        if scene.time.scheme != "petsc":
+            _refuse_nonlinear_options(petsc_options, scene.time.scheme)
         newton = dict(scene.solver.newton() if newton is None else newton)
         self.physics = Physics.from_scene(scene.model, scene.domain)
         self.disc = disc = Discretisation(scene.domain, comm, mesh=mesh, qdeg=qdeg)
