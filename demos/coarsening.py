@@ -69,8 +69,8 @@ log = get_logger("demos.coarsening")
 # `scenes/fig4_axial.toml` (tol = 1e-3, rtol = 1e-2, $\Delta t \le 50$: the settings
 # the coarsening laws below were measured with; `accuracy = "draft"` would now choose
 # BDF2, which times the break-up ten times more accurately). The fields are written at
-# 8 times spaced geometrically from t = 1000 (the break-up) to the end; the scene file goes into the output folder,
-# and each run of the ensemble gets the next seed.
+# 8 times spaced geometrically from t = 1000 (the break-up) to the end; the scene file
+# goes into the output folder, and each run of the ensemble gets the next seed.
 
 SCENE = """# written by demos/coarsening.py
 [domain]
