@@ -9,7 +9,7 @@ PYTEST  := $(PYTHON) -m pytest -p no:cacheprovider
 # pytest exit code 5 means "no tests collected": treat it as the failure it is.
 CHECK5  := rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-.PHONY: test test-serial test-mpi test-extremes bench demo demos env lint clean
+.PHONY: test test-serial test-mpi test-extremes test-presets bench demo demos env lint clean
 
 test: test-serial test-mpi
 
@@ -27,6 +27,10 @@ test-mpi: env
 test-extremes: env
 	$(ENV) $(PYTEST) -m extreme tests/test_extremes.py; $(CHECK5)
 	$(ENV) timeout 1800 mpirun -n $(NPROC) $(PYTEST) -m "extreme and mpi" tests/test_extremes.py; $(CHECK5)
+
+# the accuracy presets' promises, 1D and the 2D break-up (about 2 min serial)
+test-presets: env
+	$(ENV) $(PYTEST) tests/test_presets.py; $(CHECK5)
 
 # speed/accuracy measurements (minutes); results in out/bench, see docs/performance.md
 bench: env

@@ -13,20 +13,20 @@ problems of docs/performance.md, "Presets" (measured on the shared 2-core VM):
 ========== ================== ============= ===================================
 preset     promise 1D / 2D     measured      settings
 ========== ================== ============= ===================================
-draft      1e-2 / 5e-2         9.4e-4/2.0e-2 BDF2, tol 1e-3, rtol 1e-2, Δt ≤ 50
+draft      1e-2 / 5e-2         1.6e-3/2.1e-2 BDF2, tol 1e-2, rtol 1e-2, Δt ≤ 50
 default    1e-3 / 1e-2         4.0e-4/3.5e-3 BDF2, tol 1e-4, rtol 1e-2, Δt ≤ 20
 reference  1e-5 / 1e-4         3.5e-6/3.8e-5 BDF2, tol 1e-7, rtol 0, Δt ≤ 2
 ========== ================== ============= ===================================
 
 The break-up amplifies early errors by the growth of the axial modes (e^{σt}), so there
 the largest step, not the relative tolerance, sets the error: BDF2 with Δt ≤ 50
-times it to 2e-2, backward Euler with the same draft tolerances only to 0.2.
+times it to 2e-2 in 75 steps, backward Euler with tol 1e-3, rtol 1e-2 to 0.2 in 86.
 """
 
 # Keys a preset sets; values given explicitly in the scene win (the promise then no
 # longer applies).  "dt_max" is dimensionless (scaled by [units] in Scene.from_dict).
 ACCURACY_PRESETS = {
-    "draft": {"scheme": "bdf2", "adaptive": True, "tol": 1e-3, "rtol": 1e-2, "dt_max": 50.0},
+    "draft": {"scheme": "bdf2", "adaptive": True, "tol": 1e-2, "rtol": 1e-2, "dt_max": 50.0},
     "default": {"scheme": "bdf2", "adaptive": True, "tol": 1e-4, "rtol": 1e-2, "dt_max": 20.0},
     "reference": {"scheme": "bdf2", "adaptive": True, "tol": 1e-7, "rtol": 0.0, "dt_max": 2.0},
 }
