@@ -98,3 +98,20 @@ def test_presets_choose_the_scheme_and_explicit_values_win():
     for scheme in ("theta", "petsc"):
         with pytest.raises(SceneError, match="time.accuracy"):
             Scene.from_dict({"time": {"accuracy": "draft", "scheme": scheme}})
+
+
+def test_python_time_with_accuracy_takes_the_preset():
+    """Time(accuracy=...) from Python: fields left at their defaults take the preset's
+    values (they stayed at the defaults before, so the name did nothing); explicit ones
+    win; a Time built from it by dataclasses.replace keeps them."""
+    import dataclasses
+
+    from fem_drum.scene import Time
+
+    time = Time(accuracy="reference", t_end=5.0)
+    preset = ACCURACY_PRESETS["reference"]
+    assert {k: getattr(time, k) for k in preset} == preset
+    time = Time(accuracy="default", tol=3e-5)
+    assert time.tol == 3e-5 and time.scheme == "bdf2"
+    assert dataclasses.replace(time, t_end=7.0).tol == 3e-5
+    assert Scene.from_dict(Scene(time=time).to_dict()).time == time

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -306,9 +306,21 @@ class Time:
     rtol: float = 1e-2
     accuracy: str | None = None
 
+    def _apply_preset(self) -> None:
+        """``Time(accuracy=...)`` from Python: the fields left at their built-in defaults
+        take the preset's values (in dimensionless time).  :meth:`Scene.from_dict` merges
+        the preset under the scene's explicit keys before it builds Time (so there an
+        explicit value equal to the default wins too)."""
+        for f in fields(self):
+            preset = ACCURACY_PRESETS[self.accuracy]
+            if f.name in preset and getattr(self, f.name) == f.default:
+                object.__setattr__(self, f.name, preset[f.name])
+
     def __post_init__(self):
         if self.accuracy is not None:
             choice("time.accuracy", self.accuracy, sorted(ACCURACY_PRESETS))
+            if self.dt_max is None:  # every preset sets dt_max: it was not applied yet
+                self._apply_preset()
         boolean("time.adaptive", self.adaptive)
         positive("time.dt", self.dt)
         positive("time.tol", self.tol)
