@@ -115,3 +115,15 @@ def test_python_time_with_accuracy_takes_the_preset():
     assert time.tol == 3e-5 and time.scheme == "bdf2"
     assert dataclasses.replace(time, t_end=7.0).tol == 3e-5
     assert Scene.from_dict(Scene(time=time).to_dict()).time == time
+
+
+def test_a_restart_of_a_backward_euler_preset_run_says_how_to_continue():
+    """A run folder written when the presets chose backward Euler: restarting it with the
+    same scene (the preset now chooses BDF2) is refused, and the message says how to
+    continue it."""
+    from fem_drum.scene.restart import check_restart
+
+    old = Scene.from_dict({"time": {"accuracy": "draft", "scheme": "backward_euler"}}).to_dict()
+    new = Scene.from_dict({"time": {"accuracy": "draft"}}).to_dict()
+    with pytest.raises(SceneError, match="set time.scheme = 'backward_euler' to continue"):
+        check_restart(old, new)

@@ -62,10 +62,16 @@ def check_restart(old: dict, new: dict, where: str = "--restart") -> list[str]:
         if name and (keys is None or name in keys):
             allowed.append(key)
             continue
+        hint = ""
+        if key == "time.scheme" and new.get("time", {}).get("accuracy") is not None:
+            hint = (
+                f"; the time.accuracy presets choose {_show(b)} (runs written before they "
+                f"did: set time.scheme = {_show(a)} to continue)"
+            )
         raise SceneError(
             f"{where}: {key} = {_show(b)} differs from the run's {_show(a)}; a restart "
             f"continues the state it was written with: only {_allowed()} may change "
-            f"(use a new -o folder for another {key})"
+            f"(use a new -o folder for another {key}){hint}"
         )
     return allowed
 
