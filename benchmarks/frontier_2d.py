@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import os
 import subprocess
 import sys
@@ -69,7 +70,7 @@ def sweep_2d(problem: str, tiny: bool) -> list[tuple[str, str, dict]]:
     rows += [("BE fixed", "backward_euler", {"dt": dt}) for dt in be_dts]
     for keys in PRESETS_BE.values():
         rows.append(("BE adaptive", "backward_euler", dict(adaptive=True, dt=0.05, **keys)))
-    rows += [("BDF2 fixed", "bdf2", {"dt": dt}) for dt in (16.0, 8.0, 4.0, 2.0)]
+    rows += [("BDF2 fixed", "bdf2", {"dt": dt}) for dt in (32.0, 16.0, 8.0, 4.0, 2.0)]
     for tol, rtol, dt_max in [
         (1e-3, 1e-2, 50.0),
         (1e-3, 1e-2, 20.0),
@@ -81,12 +82,12 @@ def sweep_2d(problem: str, tiny: bool) -> list[tuple[str, str, dict]]:
         keys = {"adaptive": True, "dt": 0.05, "tol": tol, "rtol": rtol, "dt_max": dt_max}
         rows.append(("BDF2 adaptive", "bdf2", keys))
     for ts_type, tols in [
-        ("bdf", (1e-3, 1e-4, 1e-5)),
-        ("arkimex", (1e-2, 1e-3, 1e-4)),
-        ("theta", (1e-3, 1e-4, 1e-5)),
+        ("bdf", ((1e-3, 50.0), (1e-4, 50.0), (1e-5, 50.0))),
+        ("arkimex", ((1e-2, 50.0), (1e-3, 50.0), (1e-4, 50.0), (1e-2, 100.0), (1e-2, 200.0))),
+        ("theta", ((1e-3, 50.0), (1e-4, 50.0), (1e-5, 50.0))),
     ]:
-        for tol in tols:
-            keys = {"adaptive": True, "dt": 0.05, "tol": tol, "dt_max": 50.0}
+        for tol, dt_max in tols:
+            keys = {"adaptive": True, "dt": 0.05, "tol": tol, "dt_max": dt_max}
             rows.append((f"TS {ts_type}", f"petsc:{ts_type}", keys))
     return rows
 
@@ -144,6 +145,8 @@ def worker_1d(tiny: bool, csv_path: Path) -> None:
     import frontier
     import numpy as np
 
+    from fem_drum.timestepping.simulation import StepFailure
+
     h, t_end = (0.4, 1.0) if tiny else (0.1, frontier.T)
     ref_dts = (2e-2, 1e-2) if tiny else (1e-3, 5e-4)
     start = time.perf_counter()
@@ -156,13 +159,21 @@ def worker_1d(tiny: bool, csv_path: Path) -> None:
     )
     rows = []
     for method, scheme, adaptive, value in sweep_1d(tiny):
-        walls, spent = [], 0.0
+        walls, spent, error = [], 0.0, None
         with _TSType(scheme) as ts:
             while len(walls) < 3 and spent < 2.0:
-                wall, steps, rejected, psi = frontier.run(h, ts or scheme, adaptive, value, t_end)
+                try:
+                    wall, steps, rejected, psi = frontier.run(
+                        h, ts or scheme, adaptive, value, t_end
+                    )
+                except StepFailure as exc:  # a failed run is a point of the frontier too
+                    frontier.say(f"1d    {method} {value:g}: FAILED: {exc}")
+                    walls, steps, rejected, error = [np.nan], -1, -1, np.inf
+                    break
                 walls.append(wall)
                 spent += wall
-        error = float(np.max(np.abs(psi - ref)))
+        if error is None:
+            error = float(np.max(np.abs(psi - ref)))
         name = "tol" if adaptive else "dt"
         extra = ", rtol=0" if adaptive and not ts else ""
         row = dict(problem="1d", method=method, setting=f"{name}={value:g}{extra}",
@@ -207,8 +218,10 @@ def worker_2d(problem: str, tiny: bool, csv_path: Path) -> None:
     import numpy as np
     from mpi4py import MPI
 
+    from fem_drum.timestepping.simulation import StepFailure
+
     comm = MPI.COMM_WORLD
-    say = print if comm.rank == 0 else (lambda *a, **k: None)
+    say = functools.partial(print, flush=True) if comm.rank == 0 else (lambda *a, **k: None)
     L = {"L32": 32.0, "fig4": 128.0}[problem]
     t_end = 100.0 if tiny else T_2D
     dt = {"L32": 0.25, "fig4": 0.5}[problem] * (16 if tiny else 1)
@@ -239,10 +252,14 @@ def worker_2d(problem: str, tiny: bool, csv_path: Path) -> None:
     for method, scheme, keys in sweep_2d(problem, tiny):
         if method == "BDF2 fixed" and keys["dt"] in ref_runs:
             continue
-        wall, steps, rejected, psi_run, _ = _run_2d(L, scheme, keys, t_end)
+        try:
+            wall, steps, rejected, psi_run, _ = _run_2d(L, scheme, keys, t_end)
+            error = float(np.max(np.abs(psi_run - ref)))
+        except StepFailure as exc:  # a failed run is a point of the frontier too
+            say(f"{problem} {method} {setting_text(keys)}: FAILED: {exc}")
+            wall, steps, rejected, error = np.nan, -1, -1, np.inf
         row = dict(problem=problem, method=method, setting=setting_text(keys), steps=steps,
-                   rejected=rejected, error=float(np.max(np.abs(psi_run - ref))),
-                   wall_s=wall, ranks=comm.size)  # fmt: skip
+                   rejected=rejected, error=error, wall_s=wall, ranks=comm.size)  # fmt: skip
         rows.append(row)
         say(_line(row))
     if comm.rank == 0:
@@ -304,10 +321,13 @@ def figure(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, len(problems), figsize=(5 * len(problems), 4.2), squeeze=False)
     for ax, problem in zip(axes[0], problems):
         for method, (color, marker, ls) in styles.items():
-            pts = sorted(
-                (r["wall_s"], r["error"])
-                for r in rows
-                if r["problem"] == problem and r["method"] == method
+            pts = sorted(  # along the error: a sweep's points in the order of its setting
+                (
+                    (r["wall_s"], r["error"])
+                    for r in rows
+                    if r["problem"] == problem and r["method"] == method and r["steps"] >= 0
+                ),
+                key=lambda p: -p[1],
             )
             if pts:
                 ax.loglog(*zip(*pts), color=color, marker=marker, ls=ls, label=method)
@@ -323,6 +343,7 @@ def figure(rows: list[dict], path: Path) -> None:
 
 
 def markdown(rows: list[dict], notes: list[str], where: str) -> str:
+    notes = [n for n in notes if not n.startswith("# machine: ")]
     out = [f"Machine: {where}.", ""] + [n[2:] + "." for n in notes] + [""]
     for problem in ("1d", "L32", "fig4"):
         sub = [r for r in rows if r["problem"] == problem]
@@ -336,7 +357,9 @@ def markdown(rows: list[dict], notes: list[str], where: str) -> str:
         ]
         out += [
             f"| {r['method']} | {r['setting']} | {r['steps']} | {r['rejected']} | "
-            f"{r['error']:.2e} | {r['wall_s']:.2f} |"
+            f"{r['error']:.2e} | {r['wall_s']:.3f} |"
+            if r["steps"] >= 0
+            else f"| {r['method']} | {r['setting']} | failed | | | |"
             for r in sub
         ]
         out.append("")
@@ -347,7 +370,7 @@ def markdown(rows: list[dict], notes: list[str], where: str) -> str:
                 b = min(ok, key=lambda r: r["wall_s"])
                 out.append(
                     f"- error ≤ {target:g}: fastest {b['method']} {b['setting']} "
-                    f"({b['wall_s']:.2f} s, {b['steps']} steps, error {b['error']:.2e})"
+                    f"({b['wall_s']:.3f} s, {b['steps']} steps, error {b['error']:.2e})"
                 )
             else:
                 out.append(f"- error ≤ {target:g}: no run reaches it")
@@ -364,7 +387,15 @@ def main(argv=None):
     parser.add_argument("--tiny", action="store_true", help="a smoke test (short, coarse)")
     parser.add_argument("--part", help=argparse.SUPPRESS)  # worker mode
     parser.add_argument("--csv", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--replot", action="store_true", help="only the table and figure, from --out's CSV"
+    )
     args = parser.parse_args(argv)
+    if args.replot:
+        rows, notes = _read(args.out / "frontier.csv")
+        where = next((n[11:] for n in notes if n.startswith("# machine: ")), "unknown")
+        (args.out / "frontier.md").write_text(markdown(rows, notes, where))
+        return figure(rows, args.figure)
     if args.part == "1d":
         return worker_1d(args.tiny, args.csv)
     if args.part:
@@ -373,7 +404,7 @@ def main(argv=None):
     where = machine()
     print(f"machine: {where}; load average {os.getloadavg()}", flush=True)
     parts = args.parts.split(",")
-    rows, notes = [], []
+    rows, notes = [], [f"# machine: {where}"]
     for part in parts:
         csv_path = args.out / f"frontier_{part}.csv"
         cmd = [sys.executable, str(Path(__file__).resolve()), "--part", part, "--csv",
