@@ -5,9 +5,8 @@ at t = 1200 over the nodes, ψ_ref the Richardson BDF2 reference that
     scripts/fenicsx-env python3 benchmarks/breakup_error.py OUT [OUT ...] [--ref FILE]
 
 The run folder's fields at t = 1200 (an output time of scenes/fig4_axial.toml) are
-matched to the reference's nodes by their coordinates (the periodic images y = L of
-y = 0 carry the same value and are skipped).
-"""
+matched to the reference's nodes by their coordinates, rounded to 1e-3 (the file's
+geometry is not stored to full precision)."""
 
 from __future__ import annotations
 
@@ -25,8 +24,8 @@ def breakup_error(folder: Path, ref: np.ndarray, t: float = 1200.0) -> float:
     if not hits:
         raise SystemExit(f"{folder}: no field at t = {t:g} (times {times})")
     psi = fields["psi"][hits[0]]
-    key = {(round(x, 6), round(y, 6)): i for i, (x, y) in enumerate(points[:, :2])}
-    idx = [key.get((round(x, 6), round(y, 6))) for x, y in ref[:, :2]]
+    key = {(round(x, 3), round(y, 3)): i for i, (x, y) in enumerate(points[:, :2])}
+    idx = [key.get((round(x, 3), round(y, 3))) for x, y in ref[:, :2]]
     if any(i is None for i in idx):
         raise SystemExit(f"{folder}: its mesh is not the reference's")
     return float(np.max(np.abs(psi[idx] - ref[:, 2])))

@@ -15,12 +15,13 @@ RUN=(scripts/fenicsx-env mpirun -n "$N" python3 -m fem_drum run scenes/fig4_axia
 declare -A SETS=(
   [old_draft]=""
   [bdf2_draft]="--set time.scheme=bdf2"
-  [arkimex_draft]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=100 -fem_drum_ts_type arkimex"
-  [arkimex_1e-2]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=50 -fem_drum_ts_type arkimex"
+  [arkimex_50]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=50 -fem_drum_ts_type arkimex"
+  [arkimex4_200]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=200 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
+  [arkimex4_100]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=100 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
   [old_default]="--set time.tol=1e-9 --set time.rtol=1e-2"
 )
 NAMES=("$@")
-[ ${#NAMES[@]} -gt 0 ] || NAMES=(old_draft bdf2_draft arkimex_draft arkimex_1e-2 old_default)
+[ ${#NAMES[@]} -gt 0 ] || NAMES=(old_draft bdf2_draft arkimex4_200 arkimex4_100 arkimex_50 old_default)
 for name in "${NAMES[@]}"; do
   # shellcheck disable=SC2086
   "${RUN[@]}" -o "out/acc_$name" ${SETS[$name]} 2>&1 | grep -E "finished:|failed|interrupted" | sed "s/^/$name: /"

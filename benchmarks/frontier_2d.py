@@ -85,10 +85,11 @@ def sweep_2d(problem: str, tiny: bool) -> list[tuple[str, str, dict]]:
         ("bdf", ((1e-3, 50.0), (1e-4, 50.0), (1e-5, 50.0))),
         ("arkimex", ((1e-2, 50.0), (1e-3, 50.0), (1e-4, 50.0), (1e-2, 100.0), (1e-2, 200.0))),
         ("theta", ((1e-3, 50.0), (1e-4, 50.0), (1e-5, 50.0))),
+        ("arkimex/4", ((1e-2, 50.0), (1e-2, 100.0), (1e-2, 200.0))),
     ]:
         for tol, dt_max in tols:
             keys = {"adaptive": True, "dt": 0.05, "tol": tol, "dt_max": dt_max}
-            rows.append((f"TS {ts_type}", f"petsc:{ts_type}", keys))
+            rows.append((f"TS {ts_type.replace('/', ' ')}", f"petsc:{ts_type}", keys))
     return rows
 
 
@@ -108,9 +109,9 @@ def sweep_1d(tiny: bool) -> list[tuple[str, str, bool, float]]:
     out += [("BE adaptive", "backward_euler", True, 1e-8)]
     out += [("BDF2 fixed", "bdf2", False, v) for v in (1.0, 0.5, 0.2, 0.1, 0.05, 0.02, 0.01)]
     out += [("BDF2 adaptive", "bdf2", True, v) for v in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)]
-    for ts_type in ("bdf", "arkimex", "theta"):
-        out += [(f"TS {ts_type}", f"petsc:{ts_type}", True, v) for v in (1e-3, 1e-4, 1e-5, 1e-6)]
-        out += [(f"TS {ts_type}", f"petsc:{ts_type}", True, 1e-7)]
+    for ts_type in ("bdf", "arkimex", "theta", "arkimex/4"):
+        name = f"TS {ts_type.replace('/', ' ')}"
+        out += [(name, f"petsc:{ts_type}", True, v) for v in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)]
     return out
 
 
@@ -122,23 +123,31 @@ def setting_text(keys: dict) -> str:
 
 
 class _TSType:
-    """Sets -fem_drum_ts_type for the runs inside (``scheme`` "petsc:<type>")."""
+    """Sets -fem_drum_ts_type (and -fem_drum_ts_arkimex_type) for the runs inside:
+    ``scheme`` "petsc:<type>" or "petsc:arkimex/<arkimex type>"."""
 
     def __init__(self, scheme: str):
-        self.ts_type = scheme.split(":", 1)[1] if scheme.startswith("petsc:") else None
+        self.opts = {}
+        if scheme.startswith("petsc:"):
+            ts_type, _, sub = scheme.split(":", 1)[1].partition("/")
+            self.opts["fem_drum_ts_type"] = ts_type
+            if sub:
+                self.opts[f"fem_drum_ts_{ts_type}_type"] = sub
 
     def __enter__(self):
-        if self.ts_type:
+        if self.opts:
             from petsc4py import PETSc
 
-            PETSc.Options()["fem_drum_ts_type"] = self.ts_type
-        return "petsc" if self.ts_type else None
+            for key, value in self.opts.items():
+                PETSc.Options()[key] = value
+        return "petsc" if self.opts else None
 
     def __exit__(self, *exc):
-        if self.ts_type:
+        if self.opts:
             from petsc4py import PETSc
 
-            PETSc.Options().delValue("fem_drum_ts_type")
+            for key in self.opts:
+                PETSc.Options().delValue(key)
 
 
 def worker_1d(tiny: bool, csv_path: Path) -> None:
@@ -316,7 +325,7 @@ def figure(rows: list[dict], path: Path) -> None:
     styles = {"BE fixed": ("C0", "o", "-"), "BE adaptive": ("C0", "s", "--"),
               "BDF2 fixed": ("C3", "o", "-"), "BDF2 adaptive": ("C3", "s", "--"),
               "TS bdf": ("C2", "^", ":"), "TS arkimex": ("C4", "v", ":"),
-              "TS theta": ("C1", "D", ":")}  # fmt: skip
+              "TS theta": ("C1", "D", ":"), "TS arkimex 4": ("C5", "P", ":")}  # fmt: skip
     problems = [p for p in titles if any(r["problem"] == p for r in rows)]
     fig, axes = plt.subplots(1, len(problems), figsize=(5 * len(problems), 4.2), squeeze=False)
     for ax, problem in zip(axes[0], problems):
