@@ -15,8 +15,13 @@ RUN=(scripts/fenicsx-env mpirun -n "$N" python3 -m fem_drum run scenes/fig4_axia
 declare -A SETS=(
   [old_draft]=""
   [bdf2_draft]="--set time.scheme=bdf2"
+  [bdf2_draft_loose]="--set time.scheme=bdf2 --set time.tol=1e-2 --set time.rtol=1e-1"
+  [bdf2_draft_100]="--set time.scheme=bdf2 --set time.dt_max=100"
   [arkimex_50]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=50 -fem_drum_ts_type arkimex"
   [arkimex4_200]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=200 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
+  [arkimex4_400]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=400 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
+  [arkimex4_1000]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=1000 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
+  [arkimex4_1000_tol3e-2]="--set time.scheme=petsc --set time.tol=3e-2 --set time.dt_max=1000 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
   [arkimex4_100]="--set time.scheme=petsc --set time.tol=1e-2 --set time.dt_max=100 -fem_drum_ts_type arkimex -fem_drum_ts_arkimex_type 4"
   [old_default]="--set time.tol=1e-9 --set time.rtol=1e-2"
 )

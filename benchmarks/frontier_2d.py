@@ -72,6 +72,7 @@ def sweep_2d(problem: str, tiny: bool) -> list[tuple[str, str, dict]]:
         rows.append(("BE adaptive", "backward_euler", dict(adaptive=True, dt=0.05, **keys)))
     rows += [("BDF2 fixed", "bdf2", {"dt": dt}) for dt in (32.0, 16.0, 8.0, 4.0, 2.0)]
     for tol, rtol, dt_max in [
+        (1e-3, 1e-2, 100.0),
         (1e-3, 1e-2, 50.0),
         (1e-3, 1e-2, 20.0),
         (1e-3, 1e-2, 10.0),
@@ -85,7 +86,7 @@ def sweep_2d(problem: str, tiny: bool) -> list[tuple[str, str, dict]]:
         ("bdf", ((1e-3, 50.0), (1e-4, 50.0), (1e-5, 50.0))),
         ("arkimex", ((1e-2, 50.0), (1e-3, 50.0), (1e-4, 50.0), (1e-2, 100.0), (1e-2, 200.0))),
         ("theta", ((1e-3, 50.0), (1e-4, 50.0), (1e-5, 50.0))),
-        ("arkimex/4", ((1e-2, 50.0), (1e-2, 100.0), (1e-2, 200.0))),
+        ("arkimex/4", ((1e-2, 50.0), (1e-2, 100.0), (1e-2, 200.0), (1e-2, 1000.0))),
     ]:
         for tol, dt_max in tols:
             keys = {"adaptive": True, "dt": 0.05, "tol": tol, "dt_max": dt_max}
@@ -251,7 +252,8 @@ def worker_2d(problem: str, tiny: bool, csv_path: Path) -> None:
     say(note[2:] + f"; {time.perf_counter() - start:.0f} s")
     if comm.rank == 0:  # (x, y, ψ_ref): for the error of runs made elsewhere (fem-drum run)
         REF_DIR.mkdir(parents=True, exist_ok=True)
-        np.save(REF_DIR / f"frontier_{problem}_ref.npy", np.c_[ref_runs[dt][4], ref])
+        name = f"frontier_{problem}{'_tiny' if tiny else ''}_ref.npy"
+        np.save(REF_DIR / name, np.c_[ref_runs[dt][4], ref])
     rows = []
     for d, r in ref_runs.items():  # the reference's own runs are fixed BDF2 points too
         rows.append(dict(problem=problem, method="BDF2 fixed", setting=f"dt={d:g}",
