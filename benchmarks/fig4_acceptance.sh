@@ -7,7 +7,8 @@
 # fem-drum's own "... s wall" line (the run loop with field output and checkpoints;
 # setup excluded).
 #
-#   benchmarks/fig4_acceptance.sh [RANKS] [NAME ...]    # default 2 ranks, all runs
+#   benchmarks/fig4_acceptance.sh [RANKS] [NAME ...]   # default: 2 ranks; the four runs of
+#                                                      # docs/performance.md (NAMEs below)
 set -euo pipefail
 N=${1:-2}
 shift || true
@@ -26,7 +27,7 @@ declare -A SETS=(
   [old_default]="--set time.tol=1e-9 --set time.rtol=1e-2"
 )
 NAMES=("$@")
-[ ${#NAMES[@]} -gt 0 ] || NAMES=(old_draft bdf2_draft arkimex4_200 arkimex4_100 arkimex_50 old_default)
+[ ${#NAMES[@]} -gt 0 ] || NAMES=(old_default old_draft arkimex4_1000 bdf2_draft_100)
 for name in "${NAMES[@]}"; do
   # shellcheck disable=SC2086
   "${RUN[@]}" -o "out/acc_$name" ${SETS[$name]} 2>&1 | grep -E "finished:|failed|interrupted" | sed "s/^/$name: /"
