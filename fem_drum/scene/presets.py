@@ -9,16 +9,17 @@ Each preset promises a time error on two benchmark problems of docs/performance.
   fixed-step BDF2 reference on the same mesh, in the Fig. 4 scene (L = 128, h = 0.5,
   seed 1) and on its shorter drum L = 32.
 
-``tests/test_presets.py`` checks every promise (1D and L = 32).  Among the adaptive
-settings of fem-drum's own schemes that keep both, each is the one with the fewest
-steps for the whole Fig. 4 run to t = 20000:
+``tests/test_presets.py`` checks every promise (1D and L = 32; on Fig. 4 the reference
+preset's 9.6e-5 is within the Fig. 4 reference's own error, 5.3e-5, of its promise).
+Among the adaptive settings of fem-drum's own schemes that keep both, each is the one
+with the fewest steps for the whole Fig. 4 run to t = 20000:
 
 ========== ============ ============================ ==================================
 preset     promise 1D/2D measured 1D / L32 / Fig. 4   settings (steps to t = 20000)
 ========== ============ ============================ ==================================
 draft      1e-2 / 1e-1  8.2e-4 / 2.6e-2 / 4.8e-2      BDF2 tol 1e-6, rtol 5e-2, Δt ≤ 200 (304)
 default    1e-3 / 1e-2  1.4e-4 / 4.0e-3 / 7.2e-3      BDF2 tol 1e-6, rtol 5e-3, Δt ≤ 200 (624)
-reference  1e-5 / 1e-4  3.5e-6 / 3.8e-5 / see docs     BDF2 tol 1e-7, rtol 0, Δt ≤ 2
+reference  1e-5 / 1e-4  3.5e-6 / 3.8e-5 / 9.6e-5      BDF2 tol 1e-7, rtol 0, Δt ≤ 2
 ========== ============ ============================ ==================================
 
 In the break-up the growth of the axial modes (e^{σt}, σ ≈ 0.01) amplifies early errors:
