@@ -1,32 +1,48 @@
 """2D runs from the steady radial state (``initial.start = "radial_steady"``): do axial
 bands grow, as σ(k) of the radial state predicts?  Issue 15, item 5 (2D).
 
-For a scene (default R = 16, L = 256, h = 0.5, a = 0.03, b = 0.9; the entropy form,
-which "auto" picks there) it computes σ(k) at the periodic wavenumbers k_n = 2πn/L on
-the run's radial mesh and on a four times finer one, then runs the 2D scene from ψ_s
-plus noise 0.05 (in w) to t_end on all ranks, and reports at log-spaced times the
-axial amplitude A(t) = max over x of the standard deviation over y of ψ(x, y) and the
-growth rate of each Fourier mode of ψ(x*, y) on the axial line of largest A.
+For a scene (default R = 16, L = 256, a = 0.03, b = 0.9; the entropy form, which "auto"
+picks there) it computes λ₀ and σ(k_n) at the periodic wavenumbers k_n = 2πn/L,
+n = 1…8, on the run's radial mesh (``--nx`` cells across, or 2R/h) and on one
+``--refine`` times finer, then runs the 2D scene from ψ_s plus noise 0.05 (in w) on an
+anisotropic structured mesh (``--nx`` across, ``--ny`` along; the axial direction only
+has to resolve the axial waves, k_n h_y ≪ 1) to ``--t-end`` on all ranks.
 
-    mpirun -n 2 python3 benchmarks/axial_from_steady.py [--R 16 --L 256 --h 0.5 --t-end 5000]
+At every output time (log-spaced to ``--every``, then every ``--every``) one row goes
+to ``OUT/modes.csv``: t, steps, wall time, the axial amplitude A(t) = max over x of the
+standard deviation over y of ψ(x, y), the mass drift |∫ψ − ∫ψ₀|/|Ω|, the closest
+approach to ±1 (min log10(1 − |ψ|)), and the x-integrated amplitude of each axial
+Fourier mode, a_n(t) = (∫ |ψ̂_n(x, t)|² dx)^½, ψ̂_n(x) the amplitude of cos(k_n y) in
+ψ(x, ·).  After a transient a_n ∝ exp(σ(k_n) t) with the least stable radial mode of
+k_n: ``--analyse`` fits log a_n over t ≥ ``--fit-from`` and prints the measured rates
+against σ(k_n) (also from a partial run's CSV).  A checkpoint is written at every
+output time (``OUT/checkpoint.bp``); ``--restart`` continues from it; every accepted
+step is logged (t, Δt, Newton iterations, wall time) so that a background run shows its
+progress.
+
+    nice -n 5 mpirun -n 1 python3 benchmarks/axial_from_steady.py --nx 512 --ny 256 \\
+        --scheme bdf2 --t-end 5000 --out out/axial_R16 > out/axial_R16.log 2>&1 &
+    python3 benchmarks/axial_from_steady.py --out out/axial_R16 --analyse --figure F.png
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
+import json
 import time
+from pathlib import Path
 
 import numpy as np
-from mpi4py import MPI
 
-from fem_drum.scene import Domain, Initial, Model, Scene, Time
-from fem_drum.stability import RadialStability
-from fem_drum.timestepping import Simulation
+MODES = 8
 
 
-def predicted(scene, ks, comm=MPI.COMM_SELF):
-    """λ₀ and σ_max at ks on the scene's radial mesh."""
+def predicted(scene, ks, comm):
+    """λ₀ and σ_max at ks on the scene's radial mesh (its cells across)."""
+    from fem_drum.stability import RadialStability
+
     st = RadialStability(scene, comm)
     st.steady_state()
     lam0 = st.lambda0()
@@ -46,66 +62,374 @@ def on_grid(sim):
     return xs, ys, grid
 
 
+def diagnostics(xs, ys, grid, L):
+    """A(t), its x, and a_n, n = 1…MODES (see the module docstring)."""
+    if np.isclose(ys[-1] - ys[0], L):  # the periodic image y = L (if gathered) dropped
+        grid = grid[:, :-1]
+    sd = np.nanstd(grid, axis=1)
+    i = int(np.argmax(sd))
+    ny = grid.shape[1]
+    hat = np.abs(np.fft.rfft(grid, axis=1))[:, 1 : MODES + 1] * (2.0 / ny)
+    wx = np.gradient(xs)  # trapezoid-like weights in x
+    wx[0] /= 2.0
+    wx[-1] /= 2.0
+    a = np.sqrt((wx[:, None] * hat**2).sum(axis=0))
+    return sd[i], xs[i], a
+
+
+def scene_of(args, nx=None):
+    from fem_drum.scene import Domain, Initial, Model, Scene, Solver, Time
+
+    domain = Domain(R=args.R, L=args.L, nx=nx or args.nx, ny=args.ny, h=args.h)
+    time_ = Time(
+        dt=args.dt,
+        t_end=args.t_end,
+        adaptive=True,
+        scheme=args.scheme,
+        tol=args.tol,
+        rtol=args.rtol,
+        dt_max=args.dt_max,
+    )
+    return Scene(
+        domain=domain,
+        model=Model(a=args.a, b=args.b),
+        initial=Initial(
+            mean=0.0,
+            amplitude=args.amplitude,
+            start="radial_steady",
+            seed=1,
+            noise_dx=args.noise_dx,
+        ),
+        time=time_,
+        solver=Solver(jacobian=args.jacobian),
+    )
+
+
+def output_times(t_end, every):
+    """1, 3, 10, 30, … below ``every``, then every ``every`` up to t_end."""
+    ts = [t for t in (1, 3, 10, 30, 100, 300, 1000) if t < min(every, t_end)]
+    ts += list(np.arange(every, t_end, every))
+    return [float(t) for t in ts] + [float(t_end)]
+
+
+FIELDS = ["t", "steps", "dt", "wall", "A", "x_A", "mass_drift", "log10_gap"] + [
+    f"a{n}" for n in range(1, MODES + 1)
+]
+
+
+def strip_state(scene, comm):
+    """The 2D mesh's own y-independent steady state: (x, w) of the radial steady state
+    relaxed on a strip of the same cells (two cells along, no noise).
+
+    The radial steady state of the 1D solver is not exactly steady on the 2D mesh (its
+    quadrature of the mobility differs: the exact cell mean on intervals, Gauss points
+    on triangles); the difference relaxes at grid-scale rates (≈ (h_x/π)⁻⁴), which the
+    adaptive step resolves with Δt ≈ 1e-7 at h_x = 0.0625.  On a strip of the same cells
+    the y-independent discrete state is the full mesh's, and costs nothing to relax."""
+    from mpi4py import MPI
+
+    from fem_drum.timestepping import Simulation
+
+    d = scene.domain
+    nx, ny = d.cells()
+    hy = d.L / ny
+    domain = dataclasses.replace(d, L=2 * hy, ny=2, nx=nx)
+    initial = dataclasses.replace(scene.initial, amplitude=0.0)
+    sc = dataclasses.replace(scene, domain=domain, initial=initial)
+    sim = Simulation(sc, MPI.COMM_SELF)
+    change = sim.relax(tol=1e-11, dt0=1e-6, growth=4.0, max_steps=400)
+    x, w = sim.gather(sim.formulation.unknown)
+    sim.close()
+    keep = np.isclose(x[:, 1], 0.0)
+    order = np.argsort(x[keep, 0])
+    xs, ws = x[keep, 0][order], w[keep][order]
+    if comm.rank == 0:
+        print(f"strip relaxed ({len(sim.records) - 1} steps, last change {change:.1e})", flush=True)
+    if sim.formulation.unknown == "psi":
+        ws = np.arctanh(ws)
+    return xs, ws
+
+
+def noisy(scene, xs, ws, smooth=None):
+    """w₀(x) = w_strip(x) + noise in w, as initial.start = "radial_steady" adds it: the
+    scene's lattice noise, or (``smooth`` = (n_max, wavelength)) band-limited noise."""
+    init = scene.initial
+    noise = smooth_noise(scene, *smooth) if smooth else None
+
+    def w0(x):
+        base = np.interp(x[0], xs, ws)
+        if noise is not None:
+            return base + noise(x)
+        return base + (init.evaluate(x, scene.domain) - init.mean)
+
+    return w0
+
+
+def smooth_noise(scene, n_max, wavelength):
+    """Band-limited noise of position: Σ cos(mπ(x + X)/2X)·(c cos k_n y + d sin k_n y) over
+    axial modes n ≤ n_max and radial cosines with wavelength ≥ ``wavelength``, seeded
+    coefficients uniform in (−1, 1), scaled to the RMS of the scene's uniform noise
+    (half-width amplitude: RMS amplitude/√3).
+
+    The scene's lattice noise is bilinear between lattice points; on a mesh finer than
+    its lattice its kinks relax at grid-scale rates, which the adaptive step resolves
+    with Δt ≈ 1e-7 at h_x = 0.0625.  This noise has no structure below ``wavelength``."""
+    init, d = scene.initial, scene.domain
+    X, L = d.half_width, d.L
+    m = np.arange(int(4 * X / wavelength) + 1)
+    n = np.arange(n_max + 1)
+    rng = np.random.default_rng(init.seed)
+    c = rng.uniform(-1, 1, (m.size, n.size))
+    s = rng.uniform(-1, 1, (m.size, n.size))
+    s[:, 0] = 0.0
+    # RMS over the domain of Σ c cos cos: each product term has mean square 1/4 (1/2 for
+    # m = 0 or n = 0, 1 for both); scale the sum to amplitude/√3
+    wm = np.where(m == 0, 1.0, 0.5)[:, None]
+    wn = np.where(n == 0, 1.0, 0.5)[None, :]
+    ms = float((wm * wn * c**2).sum() + (wm * wn * s**2)[:, 1:].sum())
+    scale = init.amplitude / np.sqrt(3.0) / np.sqrt(ms)
+
+    def noise(x):
+        bx = np.cos(np.pi * np.outer((x[0] + X) / (2 * X), m))
+        ky = np.outer(x[1], 2 * np.pi * n / L)
+        return scale * ((bx @ c) * np.cos(ky) + (bx @ s) * np.sin(ky)).sum(axis=1)
+
+    return noise
+
+
+def run(args):
+    from mpi4py import MPI
+
+    from fem_drum.runfolder.checkpoint import (
+        find_usable_checkpoint,
+        read_checkpoint,
+        write_checkpoint,
+    )
+    from fem_drum.timestepping import Simulation
+
+    comm = MPI.COMM_WORLD
+    out = Path(args.out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    comm.barrier()
+    scene = scene_of(args)
+    nx = scene.domain.cells()[0]
+    ks = 2 * np.pi * np.arange(1, MODES + 1) / args.L
+    meta_path = out / "prediction.json"
+    if comm.rank == 0 and not (args.restart and meta_path.exists()):
+        meta = {"R": args.R, "L": args.L, "a": args.a, "b": args.b, "k": ks.tolist()}
+        if not args.no_spectrum:
+            for label, n in (("run", nx), ("fine", args.refine * nx)):
+                lam0, sig = predicted(scene_of(args, nx=n), ks, MPI.COMM_SELF)
+                meta[label] = {
+                    "nx": n,
+                    "h_x": 2 * args.R / n,
+                    "lambda0": lam0,
+                    "sigma": sig.tolist(),
+                }
+                rates = ", ".join(f"{s:.3e}" for s in sig)
+                print(
+                    f"σ(k_n), n = 1…{MODES}, {label} radial mesh (nx = {n}, h_x = "
+                    f"{2 * args.R / n:g}): λ₀ = {lam0:.5g}; {rates}",
+                    flush=True,
+                )
+        meta_path.write_text(json.dumps(meta, indent=1))
+    comm.barrier()
+
+    start = time.perf_counter()
+    strip = strip_state(scene, comm)
+    sim = Simulation(scene, comm)
+    wall0 = 0.0
+    steps0 = 0
+    csv_path = out / "modes.csv"
+    restarted = False
+    if args.restart and (out / "checkpoint.bp").exists():
+        path, state, _ = find_usable_checkpoint(out, comm)
+        _, state, load = read_checkpoint(path, comm, state=state)
+        load(sim)
+        wall0, steps0 = float(state.get("wall", 0.0)), int(state["steps"])
+        restarted = True
+    ncells = scene.domain.cells()
+    if comm.rank == 0:
+        print(
+            f"formulation {sim.formulation.name}, scheme {args.scheme}, mesh {ncells[0]} × "
+            f"{ncells[1]} (h_x = {2 * args.R / ncells[0]:g}, h_y = {args.L / ncells[1]:g}), "
+            f"{sim.dofs} unknowns, {comm.size} ranks"
+            + (f"; restarted at t = {sim.t:g}" if restarted else ""),
+            flush=True,
+        )
+    mass0 = None
+    if restarted and comm.rank == 0:
+        mass0 = float(json.loads((out / "mass0.json").read_text())["mass0"])
+    elif not restarted:
+        if strip is not None:
+            smooth = (args.noise_modes, args.noise_wavelength) if args.noise_modes else None
+            sim.set_initial_unknown(noisy(scene, *strip, smooth), mean=scene.initial.mean)
+        mass0 = sim.mass()
+        if comm.rank == 0:
+            (out / "mass0.json").write_text(json.dumps({"mass0": mass0}))
+            with open(csv_path, "w", newline="") as fh:
+                csv.writer(fh).writerow(FIELDS)
+    volume = sim.volume
+
+    def row():
+        xs, ys, g = on_grid(sim)  # collective
+        mass = sim.mass()
+        gap = sim.log10_gap()
+        if comm.rank != 0:
+            return
+        A, xA, a = diagnostics(xs, ys, g, args.L)
+        rec = sim.records[-1]
+        vals = [
+            sim.t,
+            steps0 + len(sim.records) - 1,
+            rec.dt,
+            wall0 + time.perf_counter() - start,
+            A,
+            xA,
+            abs(mass - mass0) / volume,
+            gap,
+        ] + list(a)
+        with open(csv_path, "a", newline="") as fh:
+            csv.writer(fh).writerow([f"{v:.10g}" if v is not None else "" for v in vals])
+        print(
+            f"OUT t = {sim.t:9.2f} steps {vals[1]:6d} A = {A:.3e} (x = {xA:+.2f}) a_1..4 = "
+            + " ".join(f"{v:.3e}" for v in a[:4])
+            + f" mass drift {vals[6]:.1e} log10 gap {gap} wall {vals[3]:.0f} s",
+            flush=True,
+        )
+
+    def progress(s, rec):
+        if comm.rank == 0:
+            print(
+                f"step t = {rec.t:.6g} dt = {rec.dt:.3g} its {rec.newton_its} rej "
+                f"{rec.rejected} wall {rec.wall:.2f} s (total {time.perf_counter() - start:.0f} s)",
+                flush=True,
+            )
+
+    if not restarted:
+        row()
+    for t in output_times(args.t_end, args.every):
+        if t <= sim.t + 1e-12:
+            continue
+        sim.advance(t, callback=progress)
+        row()
+        write_checkpoint(
+            out,
+            sim,
+            extra={
+                "wall": wall0 + time.perf_counter() - start,
+                "steps": steps0 + len(sim.records) - 1,
+            },
+        )
+    sim.close()
+
+
+def analyse(args):
+    """Measured rates of a_n (least-squares slope of log a_n over t ≥ fit_from, values
+    above ``--floor`` only) against σ(k_n) of prediction.json."""
+    out = Path(args.out)
+    data = np.genfromtxt(out / "modes.csv", delimiter=",", names=True)
+    meta = json.loads((out / "prediction.json").read_text())
+    t = data["t"]
+    sel = t >= args.fit_from
+    lines = [
+        f"t = 0 … {t[-1]:g} ({int(data['steps'][-1])} steps, {data['wall'][-1]:.0f} s); "
+        f"A(0) = {data['A'][0]:.3e}, A(end) = {data['A'][-1]:.3e}; max mass drift "
+        f"{np.nanmax(data['mass_drift']):.1e}; closest approach to ±1: log10(1 − |ψ|) = "
+        f"{np.nanmin(data['log10_gap']):.2f}",
+        f"fit over t ∈ [{args.fit_from:g}, {t[-1]:g}]",
+        "| n | k_n | σ run mesh | σ fine mesh | measured | measured/σ run |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows = []
+    for n in range(1, MODES + 1):
+        a = data[f"a{n}"]
+        ok = sel & (a > args.floor)
+        rate = np.polyfit(t[ok], np.log(a[ok]), 1)[0] if ok.sum() >= 2 else np.nan
+        s_run = meta["run"]["sigma"][n - 1] if "run" in meta else np.nan
+        s_fine = meta["fine"]["sigma"][n - 1] if "fine" in meta else np.nan
+        rows.append((n, meta["k"][n - 1], s_run, s_fine, rate))
+        lines.append(
+            f"| {n} | {meta['k'][n - 1]:.4f} | {s_run:.3e} | {s_fine:.3e} | {rate:.3e} | "
+            f"{rate / s_run:.3f} |"
+        )
+    print("\n".join(lines))
+    if args.figure:
+        figure(args, data, meta, rows)
+
+
+def figure(args, data, meta, rows):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = data["t"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ax1.semilogy(t, data["A"], "k-")
+    ax1.set_xlabel("t")
+    ax1.set_ylabel("A(t) = max_x std_y ψ")
+    ax1.set_title(f"R = {meta['R']:g}, L = {meta['L']:g}, a = {meta['a']:g}")
+    for n, _, s_run, _, _ in rows[: args.figure_modes]:
+        a = data[f"a{n}"]
+        (line,) = ax2.semilogy(t, a, "-", label=f"n = {n}")
+        i0 = int(np.searchsorted(t, args.fit_from))
+        i0 = min(i0, len(t) - 1)
+        ax2.semilogy(t, a[i0] * np.exp(s_run * (t - t[i0])), "--", color=line.get_color())
+    ax2.set_xlabel("t")
+    ax2.set_ylabel("a_n(t) (solid), a_n(t₀) exp(σ(k_n)(t − t₀)) (dashed)")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.figure, dpi=120)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--R", type=float, default=16.0)
     p.add_argument("--L", type=float, default=256.0)
-    p.add_argument("--h", type=float, default=0.5)
+    p.add_argument("--h", type=float, default=None, help="mesh size (without --nx/--ny)")
+    p.add_argument("--nx", type=int, default=None, help="cells across (h_x = 2R/nx)")
+    p.add_argument("--ny", type=int, default=None, help="cells along (h_y = L/ny)")
     p.add_argument("--a", type=float, default=0.03)
     p.add_argument("--b", type=float, default=0.9)
     p.add_argument("--t-end", type=float, default=5000.0)
-    args = p.parse_args(argv)
-    comm = MPI.COMM_WORLD
-    scene = Scene(
-        domain=Domain(R=args.R, L=args.L, h=args.h),
-        model=Model(a=args.a, b=args.b),
-        initial=Initial(mean=0.0, amplitude=0.05, start="radial_steady", seed=1),
-        time=Time(dt=0.01, t_end=args.t_end, adaptive=True),
+    p.add_argument("--scheme", default="bdf2", choices=("backward_euler", "bdf2"))
+    p.add_argument("--dt", type=float, default=0.01)
+    p.add_argument("--tol", type=float, default=1e-3)
+    p.add_argument("--rtol", type=float, default=1e-2)
+    p.add_argument("--dt-max", type=float, default=None)
+    p.add_argument("--amplitude", type=float, default=0.05, help="noise half-width (in w)")
+    p.add_argument(
+        "--jacobian", default="once_per_step", choices=("once_per_step", "every_iteration")
     )
-    n = np.arange(1, 9)
-    ks = 2 * np.pi * n / args.L
-    radial = dataclasses.replace(scene, domain=Domain(R=args.R, h=args.h))
-    fine = dataclasses.replace(scene, domain=Domain(R=args.R, h=args.h / 4))
-    if comm.rank == 0:
-        for label, sc in (("run mesh", radial), ("h/4", fine)):
-            lam0, sig = predicted(sc, ks)
-            rates = ", ".join(f"{s:.2e}" for s in sig)
-            print(f"σ(k_n), n = 1…8, {label} (h = {sc.domain.h:g}): λ₀ = {lam0:.4g}; {rates}")
-    comm.barrier()
-    start = time.perf_counter()
-    sim = Simulation(scene, comm)
-    if comm.rank == 0:
-        print(f"formulation {sim.formulation.name}, {sim.dofs} unknowns, {comm.size} ranks")
-    amps, spectra = [], []
-    for t in [0.0, 10, 100, 300, 1000, 2000, args.t_end]:
-        if t > 0:
-            sim.advance(t)
-        xs, ys, g = on_grid(sim)
-        sd = np.nanstd(g, axis=1)
-        i = int(np.argmax(sd))
-        line = g[i] - np.nanmean(g[i])
-        modes = np.abs(np.fft.rfft(line[:-1] if np.isclose(ys[-1] - ys[0], args.L) else line))
-        amps.append(sd[i])
-        spectra.append(modes[1:9])
-        if comm.rank == 0:
-            rec = sim.records[-1]
-            print(
-                f"t = {sim.t:8.1f}  steps {len(sim.records) - 1:5d}  A = {sd[i]:.3e} at x = "
-                f"{xs[i]:+.2f}  |ψ̂_n|, n = 1…4: "
-                + " ".join(f"{m:.2e}" for m in modes[1:5])
-                + f"  mass {rec.mass:+.1e}  log10 gap {rec.log10_gap}  wall "
-                f"{time.perf_counter() - start:.0f} s"
-            )
-    sim.close()
-    if comm.rank == 0:
-        times = [0.0, 10, 100, 300, 1000, 2000, args.t_end]
-        for k in range(1, len(times) - 1):
-            t0, t1 = times[k], times[k + 1]
-            r = np.log(np.asarray(spectra[k + 1]) / np.asarray(spectra[k])) / (t1 - t0)
-            print(
-                f"growth rates t = {t0:g} → {t1:g}, modes n = 1…4: "
-                + ", ".join(f"{v:+.2e}" for v in r[:4])
-            )
+    p.add_argument(
+        "--noise-modes",
+        type=int,
+        default=32,
+        help="band-limited noise: axial modes ≤ this (0: the scene's lattice noise)",
+    )
+    p.add_argument(
+        "--noise-wavelength", type=float, default=1.0, help="its shortest radial wavelength"
+    )
+    p.add_argument("--noise-dx", type=float, default=0.5, help="noise lattice spacing")
+    p.add_argument("--every", type=float, default=100.0, help="output spacing")
+    p.add_argument("--refine", type=int, default=2, help="finer radial mesh for σ(k)")
+    p.add_argument("--no-spectrum", action="store_true")
+    p.add_argument("--out", default="out/axial_from_steady")
+    p.add_argument("--restart", action="store_true")
+    p.add_argument("--analyse", action="store_true", help="only fit OUT/modes.csv")
+    p.add_argument("--fit-from", type=float, default=100.0)
+    p.add_argument("--floor", type=float, default=1e-12)
+    p.add_argument("--figure", default=None)
+    p.add_argument("--figure-modes", type=int, default=4)
+    args = p.parse_args(argv)
+    if args.h is None and args.nx is None:
+        args.h = 0.5
+    if args.analyse:
+        analyse(args)
+    else:
+        run(args)
 
 
 if __name__ == "__main__":
