@@ -105,10 +105,15 @@ def scene_of(args, nx=None):
     )
 
 
-def output_times(t_end, every):
-    """1, 3, 10, 30, … below ``every``, then every ``every`` up to t_end."""
-    ts = [t for t in (1, 3, 10, 30, 100, 300, 1000) if t < min(every, t_end)]
-    ts += list(np.arange(every, t_end, every))
+def output_times(t_end, every, dense_every=None, dense_until=0.0):
+    """1, 3, 10, 30, … below the first spacing; every ``dense_every`` up to
+    ``dense_until`` (the fast modes' decay), then every ``every`` up to t_end."""
+    first = min(dense_every or every, every, t_end)
+    ts = [t for t in (1, 3, 10, 30, 100, 300, 1000) if t < first]
+    if dense_every:
+        ts += list(np.arange(dense_every, min(dense_until, t_end), dense_every))
+    start = ts[-1] if ts else 0.0
+    ts += [t for t in np.arange(every, t_end, every) if t > start]
     return [float(t) for t in ts] + [float(t_end)]
 
 
@@ -219,7 +224,8 @@ def run(args):
     if comm.rank == 0 and not (args.restart and meta_path.exists()):
         meta = {"R": args.R, "L": args.L, "a": args.a, "b": args.b, "k": ks.tolist()}
         if not args.no_spectrum:
-            for label, n in (("run", nx), ("fine", args.refine * nx)):
+            pairs = [("run", nx)] + ([("fine", args.refine * nx)] if args.refine > 1 else [])
+            for label, n in pairs:
                 lam0, sig = predicted(scene_of(args, nx=n), ks, MPI.COMM_SELF)
                 meta[label] = {
                     "nx": n,
@@ -235,6 +241,8 @@ def run(args):
                 )
         meta_path.write_text(json.dumps(meta, indent=1))
     comm.barrier()
+    if args.predict_only:
+        return
 
     start = time.perf_counter()
     strip = strip_state(scene, comm)
@@ -309,7 +317,7 @@ def run(args):
 
     if not restarted:
         row()
-    for t in output_times(args.t_end, args.every):
+    for t in output_times(args.t_end, args.every, args.dense_every, args.dense_until):
         if t <= sim.t + 1e-12:
             continue
         sim.advance(t, callback=progress)
@@ -326,40 +334,55 @@ def run(args):
 
 
 def analyse(args):
-    """Measured rates of a_n (least-squares slope of log a_n over t ≥ fit_from, values
-    above ``--floor`` only) against σ(k_n) of prediction.json."""
+    """Measured rates of a_n (least-squares slope of log a_n, values above ``--floor``
+    only) against σ(k_n) of prediction.json: early, over [fit_from, fit_to], where each
+    mode decays (or grows) on its own; late, over [late_from, end], where the decaying
+    harmonics are slaved to mode 1 (a_n ∝ a_1ⁿ: rate n σ(k_1))."""
     out = Path(args.out)
     data = np.genfromtxt(out / "modes.csv", delimiter=",", names=True)
     meta = json.loads((out / "prediction.json").read_text())
     t = data["t"]
-    sel = t >= args.fit_from
+    fit_to = args.fit_to if args.fit_to is not None else t[-1]
+    late_from = args.late_from if args.late_from is not None else t[-1] * 2 / 3
+    early = (t >= args.fit_from) & (t <= fit_to)
+    late = t >= late_from
+    nan = float("nan")
+    s_run = meta["run"]["sigma"] if "run" in meta else [nan] * MODES
+    s_fine = meta["fine"]["sigma"] if "fine" in meta else [nan] * MODES
     lines = [
         f"t = 0 … {t[-1]:g} ({int(data['steps'][-1])} steps, {data['wall'][-1]:.0f} s); "
         f"A(0) = {data['A'][0]:.3e}, A(end) = {data['A'][-1]:.3e}; max mass drift "
         f"{np.nanmax(data['mass_drift']):.1e}; closest approach to ±1: log10(1 − |ψ|) = "
         f"{np.nanmin(data['log10_gap']):.2f}",
-        f"fit over t ∈ [{args.fit_from:g}, {t[-1]:g}]",
-        "| n | k_n | σ run mesh | σ fine mesh | measured | measured/σ run |",
-        "|---|---|---|---|---|---|",
+        f"early fit t ∈ [{args.fit_from:g}, {fit_to:g}], late fit t ∈ [{late_from:g}, {t[-1]:g}]",
+        "| n | k_n | σ run mesh | σ fine mesh | early | early/σ run | late | late/(n σ₁ run) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+
+    def rate(a, sel):
+        ok = sel & (a > args.floor)
+        return np.polyfit(t[ok], np.log(a[ok]), 1)[0] if ok.sum() >= 2 else nan
+
     rows = []
     for n in range(1, MODES + 1):
         a = data[f"a{n}"]
-        ok = sel & (a > args.floor)
-        rate = np.polyfit(t[ok], np.log(a[ok]), 1)[0] if ok.sum() >= 2 else np.nan
-        s_run = meta["run"]["sigma"][n - 1] if "run" in meta else np.nan
-        s_fine = meta["fine"]["sigma"][n - 1] if "fine" in meta else np.nan
-        rows.append((n, meta["k"][n - 1], s_run, s_fine, rate))
+        r0, r1 = rate(a, early), rate(a, late)
+        rows.append((n, meta["k"][n - 1], s_run[n - 1], s_fine[n - 1], r0))
         lines.append(
-            f"| {n} | {meta['k'][n - 1]:.4f} | {s_run:.3e} | {s_fine:.3e} | {rate:.3e} | "
-            f"{rate / s_run:.3f} |"
+            f"| {n} | {meta['k'][n - 1]:.4f} | {s_run[n - 1]:.3e} | {s_fine[n - 1]:.3e} | "
+            f"{r0:.3e} | {r0 / s_run[n - 1]:.3f} | {r1:.3e} | {r1 / (n * s_run[0]):.3f} |"
         )
+    rA = rate(data["A"], late)
+    lines.append(f"A(t): late rate {rA:.3e} (σ(k_1) run mesh {s_run[0]:.3e})")
     print("\n".join(lines))
     if args.figure:
         figure(args, data, meta, rows)
 
 
 def figure(args, data, meta, rows):
+    """A(t); a_n(t) with a_n(t₀) exp(σ(k_n)(t − t₀)) (σ of the run's radial mesh,
+    dashed) and the slope of the slaved harmonics, exp(n σ(k_1) t) (dotted, through the
+    last plotted point), up to ``--figure-tmax``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -369,16 +392,23 @@ def figure(args, data, meta, rows):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     ax1.semilogy(t, data["A"], "k-")
     ax1.set_xlabel("t")
-    ax1.set_ylabel("A(t) = max_x std_y ψ")
+    ax1.set_ylabel("A(t) = max over x of std over y of ψ")
     ax1.set_title(f"R = {meta['R']:g}, L = {meta['L']:g}, a = {meta['a']:g}")
+    tmax = args.figure_tmax or t[-1]
+    sel = t <= tmax
+    i0 = min(int(np.searchsorted(t, args.fit_from)), len(t) - 1)
+    s1 = rows[0][2]
     for n, _, s_run, _, _ in rows[: args.figure_modes]:
         a = data[f"a{n}"]
-        (line,) = ax2.semilogy(t, a, "-", label=f"n = {n}")
-        i0 = int(np.searchsorted(t, args.fit_from))
-        i0 = min(i0, len(t) - 1)
-        ax2.semilogy(t, a[i0] * np.exp(s_run * (t - t[i0])), "--", color=line.get_color())
+        (line,) = ax2.semilogy(t[sel], a[sel], "-", label=f"n = {n}")
+        tt = t[sel & (t >= t[i0])]
+        ax2.semilogy(tt, a[i0] * np.exp(s_run * (tt - t[i0])), "--", color=line.get_color())
+        if n > 1:  # anchored at the last plotted time
+            j = int(np.flatnonzero(sel)[-1])
+            ax2.semilogy(tt, a[j] * np.exp(n * s1 * (tt - t[j])), ":", color=line.get_color())
+    ax2.set_ylim(max(args.floor, 1e-14), 1.0)
     ax2.set_xlabel("t")
-    ax2.set_ylabel("a_n(t) (solid), a_n(t₀) exp(σ(k_n)(t − t₀)) (dashed)")
+    ax2.set_ylabel("a_n(t); dashed: exp(σ(k_n) t); dotted: exp(n σ(k_1) t)")
     ax2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(args.figure, dpi=120)
@@ -414,15 +444,21 @@ def main(argv=None):
     )
     p.add_argument("--noise-dx", type=float, default=0.5, help="noise lattice spacing")
     p.add_argument("--every", type=float, default=100.0, help="output spacing")
-    p.add_argument("--refine", type=int, default=2, help="finer radial mesh for σ(k)")
+    p.add_argument("--dense-every", type=float, default=None, help="early output spacing")
+    p.add_argument("--dense-until", type=float, default=0.0, help="... up to this time")
+    p.add_argument("--refine", type=int, default=2, help="finer radial mesh for σ(k) (1: none)")
     p.add_argument("--no-spectrum", action="store_true")
+    p.add_argument("--predict-only", action="store_true", help="write OUT/prediction.json, stop")
     p.add_argument("--out", default="out/axial_from_steady")
     p.add_argument("--restart", action="store_true")
     p.add_argument("--analyse", action="store_true", help="only fit OUT/modes.csv")
     p.add_argument("--fit-from", type=float, default=100.0)
+    p.add_argument("--fit-to", type=float, default=None, help="end of the early fit (default: end)")
+    p.add_argument("--late-from", type=float, default=None, help="start of the late fit")
     p.add_argument("--floor", type=float, default=1e-12)
     p.add_argument("--figure", default=None)
     p.add_argument("--figure-modes", type=int, default=4)
+    p.add_argument("--figure-tmax", type=float, default=None)
     args = p.parse_args(argv)
     if args.h is None and args.nx is None:
         args.h = 0.5
