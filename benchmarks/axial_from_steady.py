@@ -4,9 +4,12 @@ bands grow, as σ(k) of the radial state predicts?  Issue 15, item 5 (2D).
 For a scene (default R = 16, L = 256, a = 0.03, b = 0.9; the entropy form, which "auto"
 picks there) it computes λ₀ and σ(k_n) at the periodic wavenumbers k_n = 2πn/L,
 n = 1…8, on the run's radial mesh (``--nx`` cells across, or 2R/h) and on one
-``--refine`` times finer, then runs the 2D scene from ψ_s plus noise 0.05 (in w) on an
-anisotropic structured mesh (``--nx`` across, ``--ny`` along; the axial direction only
-has to resolve the axial waves, k_n h_y ≪ 1) to ``--t-end`` on all ranks.
+``--refine`` times finer, then runs the 2D scene on an anisotropic structured mesh
+(``--nx`` across, ``--ny`` along) to ``--t-end`` on all ranks.  The start is the
+y-independent steady state of the 2D mesh itself (relaxed on a strip of the same cells,
+:func:`strip_state`) plus noise in w: band-limited (:func:`smooth_noise`, default) or
+the scene's lattice noise (``--noise-modes 0``).  docs/stability.md: h_y = 2 has a
+spurious axial mode at R = 16, h_y = 1 does not; h_x = 0.0625 settles σ(k).
 
 At every output time (log-spaced to ``--every``, then every ``--every``) one row goes
 to ``OUT/modes.csv``: t, steps, wall time, the axial amplitude A(t) = max over x of the
@@ -20,9 +23,11 @@ output time (``OUT/checkpoint.bp``); ``--restart`` continues from it; every acce
 step is logged (t, Δt, Newton iterations, wall time) so that a background run shows its
 progress.
 
-    nice -n 5 mpirun -n 1 python3 benchmarks/axial_from_steady.py --nx 512 --ny 256 \\
-        --scheme bdf2 --t-end 5000 --out out/axial_R16 > out/axial_R16.log 2>&1 &
-    python3 benchmarks/axial_from_steady.py --out out/axial_R16 --analyse --figure F.png
+    nice -n 5 python3 benchmarks/axial_from_steady.py --nx 512 --L 64 --ny 64 \\
+        --noise-modes 16 --dt-max 25 --t-end 5000 --jacobian every_iteration \\
+        --out out/axial_R16_L64 > out/axial_R16_L64.log 2>&1 &
+    python3 benchmarks/axial_from_steady.py --out out/axial_R16_L64 --analyse \\
+        --fit-from 30 --fit-to 300 --late-from 2000 --figure F.png --figure-tmax 1500
 """
 
 from __future__ import annotations
@@ -155,17 +160,21 @@ def strip_state(scene, comm):
     return xs, ws
 
 
-def noisy(scene, xs, ws, smooth=None):
+def noisy(scene, xs, ws, smooth=None, taper=0.0):
     """w₀(x) = w_strip(x) + noise in w, as initial.start = "radial_steady" adds it: the
-    scene's lattice noise, or (``smooth`` = (n_max, wavelength)) band-limited noise."""
+    scene's lattice noise, or (``smooth`` = (n_max, wavelength)) band-limited noise;
+    with ``taper`` > 0 the noise times exp(−(w_s/taper)²), so that it vanishes in a
+    saturated core (where its effect on ψ, sech² w_s δ, is nothing anyway: at R = 32,
+    w_s(0) ≈ 39, Newton did not converge with untapered noise there)."""
     init = scene.initial
     noise = smooth_noise(scene, *smooth) if smooth else None
 
     def w0(x):
         base = np.interp(x[0], xs, ws)
-        if noise is not None:
-            return base + noise(x)
-        return base + (init.evaluate(x, scene.domain) - init.mean)
+        delta = noise(x) if noise is not None else init.evaluate(x, scene.domain) - init.mean
+        if taper > 0:
+            delta = delta * np.exp(-((base / taper) ** 2))
+        return base + delta
 
     return w0
 
@@ -213,6 +222,10 @@ def run(args):
     from fem_drum.timestepping import Simulation
 
     comm = MPI.COMM_WORLD
+    if args.verbose:
+        from fem_drum.log import configure
+
+        configure(args.verbose)
     out = Path(args.out)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -272,7 +285,9 @@ def run(args):
     elif not restarted:
         if strip is not None:
             smooth = (args.noise_modes, args.noise_wavelength) if args.noise_modes else None
-            sim.set_initial_unknown(noisy(scene, *strip, smooth), mean=scene.initial.mean)
+            sim.set_initial_unknown(
+                noisy(scene, *strip, smooth, args.noise_taper), mean=scene.initial.mean
+            )
         mass0 = sim.mass()
         if comm.rank == 0:
             (out / "mass0.json").write_text(json.dumps({"mass0": mass0}))
@@ -442,6 +457,7 @@ def main(argv=None):
     p.add_argument(
         "--noise-wavelength", type=float, default=1.0, help="its shortest radial wavelength"
     )
+    p.add_argument("--noise-taper", type=float, default=0.0, help="noise × exp(−(w_s/this)²)")
     p.add_argument("--noise-dx", type=float, default=0.5, help="noise lattice spacing")
     p.add_argument("--every", type=float, default=100.0, help="output spacing")
     p.add_argument("--dense-every", type=float, default=None, help="early output spacing")
@@ -451,6 +467,7 @@ def main(argv=None):
     p.add_argument("--predict-only", action="store_true", help="write OUT/prediction.json, stop")
     p.add_argument("--out", default="out/axial_from_steady")
     p.add_argument("--restart", action="store_true")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="fem_drum log level")
     p.add_argument("--analyse", action="store_true", help="only fit OUT/modes.csv")
     p.add_argument("--fit-from", type=float, default=100.0)
     p.add_argument("--fit-to", type=float, default=None, help="end of the early fit (default: end)")
