@@ -11,10 +11,16 @@ drive at the drum's centre), with the fitted exponent of λ* ∝ R^p.
 
     scripts/fenicsx-env python3 benchmarks/phase_aR.py --out out/phase_aR
     scripts/fenicsx-env python3 benchmarks/phase_aR.py --short        # a coarse grid
+    scripts/fenicsx-env python3 benchmarks/phase_aR.py --cells 32:0.3 32:1 --merge
 
-Writes into ``--out``: phase_aR.csv, phase_aR.md (the table of docs/stability.md),
-wavelength.csv, wavelength.md, phase_diagram_aR.png and wavelength_R.png (also copied to
-docs/figures/ with ``--figures``).
+Writes into ``--out``: phase_aR.csv, phase_aR.md (the table of docs/stability.md, and
+the grid of regimes phase_aR_grid.md), wavelength.csv, wavelength.md,
+phase_diagram_aR.png and wavelength_R.png (also copied to docs/figures/ with
+``--figures``).  ``--cells R:a …`` computes only those cells (each R's cells in
+ascending a, each from the last state), without the λ* lines; ``--merge`` puts the
+computed rows (and lines) into the stored tables ``--data`` (default
+docs/data/phase_aR.csv and docs/data/wavelength.csv), replacing the rows of the same
+(R, a), and writes the tables and figures of the merged data.
 """
 
 from __future__ import annotations
@@ -190,6 +196,85 @@ def markdown(rows, keys, fmt):
     )
 
 
+def parse_cells(tokens):
+    """``R:a`` tokens as {R: [a, …]} (a ascending)."""
+    cells = {}
+    for tok in tokens:
+        try:
+            R, a = (float(v) for v in tok.split(":"))
+        except ValueError:
+            raise SystemExit(f"--cells: {tok!r} is not R:a (e.g. 32:0.3)") from None
+        cells.setdefault(R, []).append(a)
+    return {R: sorted(a) for R, a in cells.items()}
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a stored table (numbers as floats, regime_name from the index)."""
+    import csv
+
+    if not path.exists():
+        return []
+    rows = []
+    with open(path, newline="") as fh:
+        for rec in csv.DictReader(fh):
+            row = {k: (float(v) if v not in ("", None) else float("nan")) for k, v in rec.items()}
+            if "regime" in row:
+                k = int(row["regime"])
+                row["regime_name"] = REGIMES[k] if k >= 0 else SPECTRUM_FAILED
+            if "line" in rec:
+                row["line"] = rec["line"]
+            rows.append(row)
+    return rows
+
+
+def merged(stored: list[dict], new: list[dict], key=("R", "a")) -> list[dict]:
+    """``stored`` with the rows of the same key replaced by (and others added from)
+    ``new``, sorted by the key."""
+
+    def k(r):
+        return tuple(round(float(r[n]), 12) for n in key)
+
+    table = {k(r): r for r in stored}
+    table.update({k(r): r for r in new})
+    return [table[t] for t in sorted(table)]
+
+
+def regime_grid(rows) -> str:
+    """The (R, a) grid of regimes: λ₀ (radial only) or λ* (bands), the mesh where it is
+    finer than 0.1 and "limit" where the mesh limit was reached."""
+    R_values = sorted({r["R"] for r in rows})
+    a_values = sorted({r["a"] for r in rows})
+    at = {(r["R"], r["a"]): r for r in rows}
+    head = "| R \\ a | " + " | ".join(f"{a:g}" for a in a_values) + " |\n"
+    head += "|---|" + "---|" * len(a_values) + "\n"
+    lines = []
+    for R in R_values:
+        cells = []
+        for a in a_values:
+            r = at.get((R, a))
+            if r is None:
+                cells.append("not run")
+                continue
+            name = r["regime_name"]
+            if "bands" in name:
+                text = f"**{name}**, λ* = {r['wavelength']:.3g}"
+            elif name in REGIMES[:5]:
+                text = f"{name} ({r['lambda0']:+.3g}"
+            else:
+                cells.append(f"**{name}**")
+                continue
+            extra = [] if r["h"] >= 0.1 else [f"h = {r['h']:g}"]
+            if not r["resolved"]:
+                extra.append("limit")
+            if "bands" in name:
+                text += f" ({'; '.join(extra)})" if extra else ""
+            else:
+                text += ("; " + "; ".join(extra) if extra else "") + ")"
+            cells.append(text)
+        lines.append(f"| {R:g} | " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"
+
+
 def figures(rows, lines, out: Path):
     import matplotlib
 
@@ -199,7 +284,7 @@ def figures(rows, lines, out: Path):
     R = np.array([r["R"] for r in rows])
     a = np.array([r["a"] for r in rows])
     reg = np.array([r["regime"] for r in rows])
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = plt.subplots(figsize=(8.6, 4.6))
     colours = {-1: "C8", 0: "C7", 1: "C0", 2: "C3", 3: "C1", 4: "C4", 5: "k"}
     for k in np.unique(reg):
         sel = reg == k
@@ -207,13 +292,15 @@ def figures(rows, lines, out: Path):
         ax.scatter(a[sel], R[sel], s=160, marker="s", color=colours[int(k)], label=label)
     bad = np.array([not r["resolved"] for r in rows])
     if bad.any():
-        ax.scatter(a[bad], R[bad], s=30, marker="x", color="w", label="mesh limit reached")
+        ax.scatter(a[bad], R[bad], s=30, marker="x", color="k", label="mesh limit reached")
     ax.set_xscale("log")
     ax.set_yscale("log", base=2)
     ax.set_xlabel("drive a (c = a)")
     ax.set_ylabel("drum radius R")
     ax.set_title("b = 0.9, mean 0: steady state in w = artanh ψ, axial spectrum")
-    ax.legend(fontsize=8, loc="upper right")
+    # the legend right of the axes: inside, it hid the top-right cells
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    ax.margins(0.12)
     fig.tight_layout()
     fig.savefig(out / "phase_diagram_aR.png", dpi=120)
     plt.close(fig)
@@ -243,6 +330,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--points", type=int, default=12, help="wavenumbers sampled")
     parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
     parser.add_argument("--R", type=float, nargs="+", help="drum radii (default 2 … 64)")
+    parser.add_argument("--cells", nargs="+", metavar="R:a", help="only these cells, no lines")
+    parser.add_argument("--merge", action="store_true", help="merge into the --data tables")
+    parser.add_argument("--data", default=str(REPO / "docs/data"), help="stored tables")
     args = parser.parse_args(argv)
     out = prepare_folder(args.out, comm)
     start = time.perf_counter()
@@ -256,38 +346,58 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     if args.R:
         R_values = args.R
         line_R = [R for R in line_R if R <= max(args.R)]
-    rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
-    cols = {k: [r[k] for r in rows] for k in rows[0] if k != "regime_name"}
-    write_columns(out / "phase_aR.csv", cols, comm)
+    if args.cells:
+        rows = []
+        for R, a_list in parse_cells(args.cells).items():
+            rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points)
+    else:
+        rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
     lines = {}
-    for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
-        line = []
-        for R in line_R:
-            line += sweep([R], [a_of(R)], comm, args.tol, args.max_cells, args.points)
-        lines[label] = line
+    if not args.cells:
+        for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
+            line = []
+            for R in line_R:
+                line += sweep([R], [a_of(R)], comm, args.tol, args.max_cells, args.points)
+            lines[label] = line
     wl = [dict(r, line=label) for label, line in lines.items() for r in line]
-    write_columns(
-        out / "wavelength.csv",
-        {k: [r[k] for r in wl] for k in ("R", "a", "wavelength", "k_star", "sigma_star", "h")},
-        comm,
-    )
+    data = Path(args.data)
+    if args.merge:
+        rows = merged(read_rows(data / "phase_aR.csv"), rows)
+        wl = merged(read_rows(data / "wavelength.csv"), wl, key=("line", "R"))
+        order = [r["line"] for r in wl]
+        lines = {label: [r for r in wl if r["line"] == label] for label in dict.fromkeys(order)}
+    table_keys = [k for k in rows[0] if k != "regime_name"]
+    cols = {k: [r[k] for r in rows] for k in table_keys}
+    write_columns(out / "phase_aR.csv", cols, comm)
+    wl_keys = ("line", "R", "a", "regime", "resolved", "wavelength", "k_star", "sigma_star", "h")
+    wl_cols = {k: [r[k] for r in wl] for k in wl_keys}
+    write_columns(out / "wavelength.csv", wl_cols, comm)
+    if args.merge:
+        write_columns(data / "phase_aR.csv", cols, comm)
+        write_columns(data / "wavelength.csv", wl_cols, comm)
     if comm.rank == 0:
         keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
-        keys += ["wavelength", "sigma_star", "w_centre", "max_jump_w", "seconds"]
+        keys += ["wavelength", "sigma_star", "mu", "w_centre", "max_jump_w", "seconds"]
         fmt = {
             "h": "{:.4g}",
+            "resolved": "{:.0f}",
             "lambda0": "{:+.4g}",
             "lambda0_coarser": "{:+.4g}",
             "wavelength": "{:.4g}",
             "sigma_star": "{:.3g}",
+            "mu": "{:.6g}",
             "w_centre": "{:.4g}",
             "max_jump_w": "{:.3g}",
             "seconds": "{:.1f}",
         }
         text = markdown(rows, keys, fmt)
         (out / "phase_aR.md").write_text(text)
+        (out / "phase_aR_grid.md").write_text(regime_grid(rows))
         wtext = ""
         for label, line in lines.items():
+            for r in line:
+                k = int(r["regime"])
+                r.setdefault("regime_name", REGIMES[k] if k >= 0 else SPECTRUM_FAILED)
             Rs = np.array([p["R"] for p in line])
             lam = np.array([p["wavelength"] for p in line])
             wtext += f"\n{label}: fitted exponent λ* ∝ R^{fit_exponent(Rs, lam):.3f}\n\n"
@@ -308,6 +418,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             shutil.copy(out / "phase_diagram_aR.png", REPO / "docs/figures/phase_diagram_aR.png")
             shutil.copy(out / "wavelength_R.png", REPO / "docs/figures/wavelength_R.png")
         print(text)
+        print(regime_grid(rows))
         print(wtext)
         print(f"wall time {time.perf_counter() - start:.0f} s on {comm.size} rank(s)")
 

@@ -90,8 +90,8 @@ def test_mild_case_agrees_with_the_psi_form_to_the_discretisation_error(comm):
 def test_the_entropy_stepper_relaxes_to_the_newton_state(comm, a):
     """The steady problem is the entropy time stepper's: relaxed from w_s + 0.2 cos(πx/R)
     (a = 0.5: 1 − ψ_s(0) = 1e-9), the stepper ends on the Newton state at its own mean
-    to the solvers' tolerances (relax stops on the change of ψ, which in a saturated
-    core is sech² w times that of w)."""
+    (measured as the Newton constraint measures it) to the solvers' tolerances (relax
+    stops on the change of ψ, which in a saturated core is sech² w times that of w)."""
     R = 4.0
     p = SteadySolver(scene(a=a, h=0.1), comm)
     p.steady_state()
@@ -100,7 +100,10 @@ def test_the_entropy_stepper_relaxes_to_the_newton_state(comm, a):
     sim.set_initial(lambda X: np.tanh(np.interp(X[0], x, w) + 0.2 * np.cos(np.pi * X[0] / R)))
     sim.relax(tol=1e-12, max_steps=400)
     _, relaxed = sim.gather("w")
-    mean = sim.mass()  # ∫ψ/|Ω|
+    # ⟨ψ⟩ of the relaxed state as the steady constraint integrates tanh w (exact cell
+    # means; the stepper conserves its Gauss rule's ∫ tanh w, which differs by that
+    # rule's error): the same state of the one-parameter family of steady states
+    mean = p.mean_of(np.interp(p.V.tabulate_dof_coordinates()[:, 0], x, relaxed))
     sim.close()
     state = p.steady_state(mean=mean, guess_unknown=p.u.x.array.copy())
     _, w2 = p.gather_unknown()
@@ -354,12 +357,19 @@ def test_the_transient_from_a_homogeneous_start_lands_on_the_steady_state(comm):
     sim = Simulation(sc, comm)
     assert sim.formulation.name == "entropy"  # "auto" picks w here
     gaps = []
+    xs = p.V.tabulate_dof_coordinates()[:, 0]
+    start = p.u.x.array.copy()
     for t in (1e6, 1e8):
         sim.advance(t)
         x, w_t = sim.gather("w")
         x = np.asarray(x).reshape(w_t.size, -1)[:, 0]
         np.testing.assert_allclose(x, x_s, atol=1e-12)
         mu_t = sim.gather("mu")[1]
+        # Newton at the run's ⟨ψ⟩ as its constraint measures it (exact cell means of
+        # tanh w; the stepper conserves its Gauss rule's, which differs by 1.6e-6 in ψ
+        # here): the same member of the family of steady states
+        state = p.steady_state(mean=p.mean_of(np.interp(xs, x, w_t)), guess_unknown=start)
+        _, w_s = p.gather_unknown()
         gaps.append(np.max(np.abs(w_t - w_s)))
         if comm.rank == 0:
             print(

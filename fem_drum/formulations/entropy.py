@@ -55,6 +55,8 @@ W_INCREMENT_CAP = 2.0
 SINH_OVERFLOW = 700.0
 # below this |Δ|, sinh Δ / Δ is its Taylor series 1 + Δ²/6 + Δ⁴/120 (error < 2e-16)
 SINHC_TAYLOR = 1e-2
+# from this |y| on, tanh y by exponentials (UFL's derivative of tanh is nan beyond 355)
+TANH_EXP = 300.0
 
 
 def sech(y):
@@ -67,6 +69,15 @@ def sech2(y):
     """sech² y without overflow (UFL)."""
     e = ufl.exp(-2 * abs(y))
     return 4 * e / (1 + e) ** 2
+
+
+def tanh(y):
+    """tanh y whose UFL derivative is finite for every y: UFL differentiates tanh as
+    (2 cosh y/(cosh 2y + 1))², inf/inf = nan for |y| ≳ 355 (w reaches 1000 at a = 1,
+    R = 32); beyond TANH_EXP it is ±(1 − e^{−2|y|})/(1 + e^{−2|y|}) (±1 in double,
+    derivative 4e^{−2|y|}/(1 + e^{−2|y|})² = 0), below it UFL's own (bit for bit)."""
+    e = ufl.exp(-2 * abs(y))
+    return ufl.conditional(ufl.lt(abs(y), TANH_EXP), ufl.tanh(y), ufl.sign(y) * (1 - e) / (1 + e))
 
 
 def sinhc(d):
@@ -100,10 +111,45 @@ def cell_mean_sech2(w, midpoints):
     # quotient has no cancellation there (one of tanh w₀, tanh w₁ is ±1 to rounding and
     # the other either the opposite — the quotient 2/|Δ| — or the same: the true mean
     # below e^{−2|w|}, far below double precision, and 0)
-    plain = (ufl.tanh(wm + d) - ufl.tanh(wm - d)) / (2 * d)
-    return ufl.conditional(
-        ufl.lt(abs(2 * d), SINH_OVERFLOW), sinhc(2 * d) * sech(wm - d) * sech(wm + d), plain
-    )
+    plain = (tanh(wm + d) - tanh(wm - d)) / (2 * d)
+    small = ufl.lt(abs(2 * d), SINH_OVERFLOW)
+    # the sinh branch's argument held at 0 where it is not taken: the generated code
+    # evaluates both branches of the Jacobian, and inf · 0 there made it nan
+    # (|w₁ − w₀| ≥ 700, measured) although the branch is discarded
+    d_safe = ufl.conditional(small, d, 0.0)
+    return ufl.conditional(small, sinhc(2 * d_safe) * sech(wm - d) * sech(wm + d), plain)
+
+
+def cell_mean_tanh(w, midpoints):
+    """The exact mean of tanh w over each interval cell for P1 w (UFL, 1D):
+    (ln cosh w₁ − ln cosh w₀)/(w₁ − w₀), written as
+    (|w₁| − |w₀| + ln(1 + e^{−2|w₁|}) − ln(1 + e^{−2|w₀|}))/(w₁ − w₀), which neither
+    overflows nor cancels (for w₀, w₁ of one sign |w₁| − |w₀| is ±(w₁ − w₀) exactly), and
+    by its Taylor series tanh w_m + Δ² tanh″ w_m/6 + Δ⁴ tanh⁗ w_m/120 about the
+    midpoint for a half-difference |Δ| < 1e-2 (remainder Δ⁶ tanh⁽⁶⁾/5040 < 1e-14).
+    Unlike a Gauss rule it never rounds to a constant ±1 in a cell that contains a zero
+    of w, however steep w is there: its derivatives in w₀, w₁ (the constraint row of
+    the steady solve) stay nonzero."""
+    domain = ufl.domain.extract_unique_domain(w)
+    half = 0.5 * ufl.Jacobian(domain)[0, 0]
+    x = ufl.SpatialCoordinate(domain)[0]
+    grad = w.dx(0)
+    wm = w + (midpoints - x) * grad
+    d = half * grad
+    w0, w1 = wm - d, wm + d
+
+    def log1p_exp(y):  # ln(1 + e^{−2|y|})
+        return ufl.ln(1 + ufl.exp(-2 * abs(y)))
+
+    # w₁ − w₀ as the same floating-point difference as |w₁| − |w₀| (not 2Δ): for one
+    # sign their ratio is ±1 exactly whatever |w_m|
+    quotient = (abs(w1) - abs(w0) + log1p_exp(w1) - log1p_exp(w0)) / (w1 - w0)
+    t = tanh(wm)
+    s2 = sech2(wm)
+    d2 = d * d
+    # tanh″ = −2 t sech², tanh⁗ = 8 t sech² (2 − 3 t²)
+    taylor = t - d2 * t * s2 / 3 + d2 * d2 * t * s2 * (2 - 3 * t * t) / 15
+    return ufl.conditional(ufl.lt(abs(d), SINHC_TAYLOR), taylor, quotient)
 
 
 def cell_midpoints(msh):
@@ -175,6 +221,16 @@ class EntropyFormulation(Formulation):
             self._midpoints = cell_midpoints(msh)
         return cell_mean_sech2(w, self._midpoints)
 
+    def psi_cell_mean(self, w):
+        """ψ = tanh w as the steady solve integrates it for its constraint ∫ψ: the
+        exact cell mean of tanh w for 1D P1 (:func:`cell_mean_tanh`; where the mobility
+        is the exact cell mean too), else tanh w at the Gauss points.  (The time
+        stepper's ∫ψ stays the Gauss rule of its residual.)"""
+        if not self._use_cell_mean(w):
+            return ufl.tanh(w)
+        self.mobility(w)  # the cells' midpoints
+        return cell_mean_tanh(w, self._midpoints)
+
     def gradient_psi(self, u0):
         return self.mobility(u0) * ufl.grad(u0)
 
@@ -182,7 +238,7 @@ class EntropyFormulation(Formulation):
         return mu * z - self.mu_source(w, x) * z - ufl.inner(self.gradient_psi(w), ufl.grad(z))
 
     def mu_source(self, w, x):
-        return w - self.physics.drive(ufl.tanh(w), x)
+        return w - self.physics.drive(tanh(w), x)
 
     def energy(self, w, x, dx) -> ufl.Form:
         psi = ufl.tanh(w)

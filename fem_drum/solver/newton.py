@@ -64,6 +64,7 @@ class NewtonSolver:
         row_scale=None,
         residual_test: bool = True,
         refresh_jacobian: float | None = None,
+        relative_stol: bool = False,
     ):
         self.assembler, self.comm = assembler, comm
         self.bounded = np.asarray(bounded, dtype=np.int64)
@@ -77,6 +78,11 @@ class NewtonSolver:
         # shrunk by less than the factor refresh_jacobian), where the factors are stale
         self.refresh_jacobian = refresh_jacobian
         self.stol, self.atol, self.max_it, self.tau = stol, atol, max_it, tau
+        # the increment test relative to max(1, max |u| over the capped entries): an
+        # unbounded unknown of size |u| is known to rounding ε|u| only (the steady w of
+        # a = 1, R = 32 reaches 1280, where increments stall at 1e-10 with the residual
+        # at rounding, measured)
+        self.relative_stol = relative_stol
         if jacobian not in ("every_iteration", "once_per_step"):
             raise ValueError(f"jacobian = {jacobian!r}: 'every_iteration' or 'once_per_step'")
         # "once_per_step": chord Newton — J assembled and factorised at the first
@@ -130,6 +136,8 @@ class NewtonSolver:
             local = [np.max(np.abs(delta), initial=0.0)]
             if self.use_cap:  # the capped entries' maximum in the same reduction
                 local.append(np.max(np.abs(delta[self.capped]), initial=0.0))
+            if self.relative_stol:
+                local.append(np.max(np.abs(u_arr[self.capped]), initial=0.0))
             maxima = np.empty(len(local))
             self.comm.Allreduce(np.array(local, dtype=np.float64), maxima, op=MPI.MAX)
             dnorm = float(maxima[0])
@@ -154,7 +162,8 @@ class NewtonSolver:
                 reason = self._saturated(u_arr)
                 if reason:
                     return NewtonResult(False, it, rnorm, reason)
-            if alpha == 1.0 and adjust is None and dnorm < self.stol:
+            stol = self.stol * max(1.0, float(maxima[-1])) if self.relative_stol else self.stol
+            if alpha == 1.0 and adjust is None and dnorm < stol:
                 return NewtonResult(True, it, rnorm, "update below stol")
         return NewtonResult(
             False, self.max_it, rnorm, f"no convergence in {self.max_it} iterations"

@@ -41,7 +41,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem_drum.discretisation import build_mesh, quadrature_degree
-from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation, sech2
+from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation
 from fem_drum.physics import Physics
 from fem_drum.scene import Domain, Scene
 from fem_drum.scene.formulation import choose_formulation
@@ -178,8 +178,9 @@ class SteadySolver:
         F = (form.mu_source(w, x) * z + ufl.inner(form.gradient_psi(w), ufl.grad(z))) * dx
         self._F = fem.form(F)
         self._J = fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V)))
-        self._mass = fem.form(ufl.tanh(w) * dx)
-        self._dmass = fem.form(sech2(w) * z * dx)
+        psi = form.psi_cell_mean(w)
+        self._mass = fem.form(psi * dx)
+        self._dmass = fem.form(ufl.derivative(psi * dx, w, z))
         self._ones = fpetsc.assemble_vector(fem.form(z * dx))
         self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
 
@@ -223,6 +224,18 @@ class SteadySolver:
         self.state = SteadyState(self.psi, self.mu, mean, its, unknown=self.u)
         self.last_result = result
         return self.state
+
+    def mean_of(self, values: np.ndarray) -> float:
+        """⟨ψ⟩ of the unknown with the dof ``values`` (this rank's, in the layout of
+        ``self.u``) as the constraint measures it (in w: the exact cell means of tanh w
+        for 1D P1, where the time stepper integrates tanh w by its Gauss rule; the two
+        differ by that rule's error, 1e-6 relative at a = 0.5, R = 4, h = 0.1)."""
+        saved = self.u.x.array.copy()
+        self.u.x.array[:] = values
+        self.u.x.scatter_forward()
+        mass = self.comm.allreduce(fem.assemble_scalar(self._mass), op=MPI.SUM)
+        self.u.x.array[:] = saved
+        return mass / self.volume
 
     def _reset(self, mean: float):
         """The flat start: ψ = mean (w = artanh mean)."""
@@ -273,6 +286,7 @@ class SteadySolver:
                     capped=np.arange(n_owned),
                     cap=W_INCREMENT_CAP,
                     residual_test=False,
+                    relative_stol=True,
                 )
             else:
                 self._newton = NewtonSolver(
@@ -329,16 +343,27 @@ class SteadySolver:
         self._constants["c"].value = t * target["c"]
 
     def _ramp(self, mean, stol, max_it, path, start=0.0):
-        """Newton along path(t), t from ``start`` to 1, each step from the last state:
+        """Newton along path(t), t from ``start`` to 1, each step from the secant
+        prediction through the last two states (the last state after the first step):
         steps double on success (up to 0.5) and halve on failure (down to 1e-4).
-        Returns (the t reached, the last Newton result)."""
+        Returns (the t reached, the last Newton result).  (In a saturated core w grows
+        about linearly with the drive, w ≈ s(±1, x) − C: the secant predicts it where
+        Newton, capped at |δw| ≤ 2 per iteration, would need |Δw|/2 iterations — 160
+        per quarter of the drive at a = 1, R = 32.)"""
         s, ds, result = start, 0.25, None
+        previous = None  # (t, u, μ) of the state before the last
         while s < 1.0:
             trial = min(1.0, s + ds)
             saved = self.u.x.array.copy(), self.mu
+            if previous is not None:
+                f = (trial - s) / (s - previous[0])
+                self.u.x.array[:] = saved[0] + f * (saved[0] - previous[1])
+                self.mu = saved[1] + f * (saved[1] - previous[2])
+                self.u.x.scatter_forward()
             path(trial)
             result = self._newton_solve(mean, stol, max_it)
             if result.converged:
+                previous = (s, *saved)
                 s, ds = trial, min(2 * ds, 0.5)
                 continue
             self.u.x.array[:], self.mu = saved
