@@ -232,7 +232,7 @@ def merged(stored: list[dict], new: list[dict], key=("R", "a")) -> list[dict]:
     ``new``, sorted by the key."""
 
     def k(r):
-        return tuple(round(float(r[n]), 12) for n in key)
+        return tuple(r[n] if isinstance(r[n], str) else round(float(r[n]), 12) for n in key)
 
     table = {k(r): r for r in stored}
     table.update({k(r): r for r in new})
@@ -352,6 +352,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points)
     else:
         rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
+    # the computed rows first, before anything that could fail
+    keys0 = [k for k in rows[0] if k != "regime_name"]
+    write_columns(out / "phase_aR_computed.csv", {k: [r[k] for r in rows] for k in keys0}, comm)
     lines = {}
     if not args.cells:
         for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):

@@ -303,20 +303,56 @@ def test_saturated_steady_state_converges_at_order_2():
 @pytest.mark.mpi
 @pytest.mark.parametrize("R, h", [(32.0, 0.025), (64.0, 0.0125)])
 def test_wide_drums_against_the_fd_reference_slow(comm, R, h):
-    """a = 0.03, R = 32 (w_s(0) = 39: 1 − ψ ~ 1e-34) and 64: the FEM state in w and the
-    FD state on the same nodes agree in ψ and μ_s to the discretisation error."""
-    p = RadialStability(scene(a=0.03, R=R, h=h), comm)
-    state = p.steady_state()
-    x, w = p.gather_unknown()
-    fd = fdw.solve_static_w(0.03, B, R, round(2 * R / h), c=0.03, guess=w)
-    dpsi = np.max(np.abs(np.tanh(w) - fd.psi))
+    """a = 0.03, R = 32 (w_s(0) = 39: 1 − ψ ~ 1e-34) and 64 (w_s(0) = 154): the FEM state
+    in w and the FD state agree in ψ and μ_s to the discretisation error, with the
+    bound derived from the two meshes h and h/2.  Each method's error at h/2 is its
+    Richardson estimate |q_{h/2} − q_h|/(2^p − 1); with p ≥ 1 (the lowest order either
+    shows on these states: at the core's edge w jumps within a cell, where the
+    convergence in w drops to order 1 — ψ and μ_s themselves converge at 2) that is at
+    most the change |q_{h/2} − q_h| itself, so |FEM − FD| at h/2 ≤ the sum of the two
+    changes.  And the two converge to each other: |FEM − FD| falls from h to h/2 at an
+    observed order ≥ 1."""
+    diffs, changes, runs = [], [], {}
+    for hh in (h, h / 2):
+        p = RadialStability(scene(a=0.03, R=R, h=hh), comm)
+        guess = runs.get("fem")
+        xs = p.V.tabulate_dof_coordinates()[:, 0]
+        state = p.steady_state(guess_unknown=None if guess is None else np.interp(xs, *guess))
+        x, w = p.gather_unknown()
+        tol = 1e-11 * max(1.0, float(np.max(np.abs(w))))  # the FEM solve's increment test
+        fd = fdw.solve_static_w(0.03, B, R, round(2 * R / hh), c=0.03, guess=w, tol=tol)
+        assert np.allclose(fd.x, x, atol=1e-12)
+        if "fem" in runs:  # each method's change from h to h/2, on the nodes of h
+            changes.append(
+                [
+                    np.max(np.abs(np.tanh(w[::2]) - np.tanh(runs["fem"][1]))),
+                    abs(state.mu - runs["fem_mu"]),
+                    np.max(np.abs(fd.psi[::2] - runs["fd"].psi)),
+                    abs(fd.mu - runs["fd"].mu),
+                ]
+            )
+        runs.update(fem=(x, w), fem_mu=state.mu, fd=fd)
+        diffs.append([np.max(np.abs(np.tanh(w) - fd.psi)), abs(state.mu - fd.mu)])
+        if comm.rank == 0:
+            print(
+                f"\nR = {R}, h = {hh}: w(0) {np.interp(0, x, w):.4f} vs FD "
+                f"{np.interp(0, fd.x, fd.w):.4f}; μ {state.mu:.6f} vs {fd.mu:.6f}, "
+                f"max |Δψ| {diffs[-1][0]:.2e}"
+            )
+        if hh == h:
+            assert p.dispersion(ks=(), points=8).regime != "no steady state found"
+        p.destroy()
+    (c_psi, c_mu, f_psi, f_mu), (d_psi, d_mu) = changes[0], diffs[1]
+    observed = orders(np.array(diffs))
     if comm.rank == 0:
-        print(f"\nR = {R}: w(0) {np.interp(0, x, w):.4f} vs FD {np.interp(0, fd.x, fd.w):.4f}")
-        print(f"μ {state.mu:.6f} vs {fd.mu:.6f}, max |Δψ| {dpsi:.2e}")
-    assert abs(state.mu - fd.mu) < 1e-2 * abs(fd.mu)
-    assert dpsi < 1e-2
-    assert p.dispersion(ks=(), points=8).regime != "no steady state found"
-    p.destroy()
+        print(
+            f"changes h → h/2: FEM ψ {c_psi:.2e}, μ {c_mu:.2e}; FD ψ {f_psi:.2e}, "
+            f"μ {f_mu:.2e}; |FEM − FD| at h/2: ψ {d_psi:.2e}, μ {d_mu:.2e}; "
+            f"observed orders of |FEM − FD| {observed}"
+        )
+    assert d_psi <= c_psi + f_psi
+    assert d_mu <= c_mu + f_mu
+    assert np.all(observed >= 1.0), observed
 
 
 def test_aR_phase_diagram_in_w_has_no_missing_cells():
@@ -384,3 +420,81 @@ def test_the_transient_from_a_homogeneous_start_lands_on_the_steady_state(comm):
     core = 1 - np.tanh(np.max(w_s)) ** 2
     assert gaps[1] > gaps[0] * np.exp(-10 * core * (1e8 - 1e6))  # no faster than that
     p.destroy()
+
+
+def _one_cell(values, h=0.0125):
+    """A one-cell interval [0, h] with P1 w = ``values`` (left, right), its test function
+    and the cells' midpoints."""
+    import ufl
+    from dolfinx import fem, mesh
+
+    from fem_drum.formulations.entropy import cell_midpoints
+
+    msh = mesh.create_interval(MPI.COMM_SELF, 1, [0.0, h])
+    V = fem.functionspace(msh, ("Lagrange", 1))
+    w = fem.Function(V)
+    x = V.tabulate_dof_coordinates()[:, 0]
+    w.x.array[:] = np.where(x < h / 2, values[0], values[1])
+    return w, ufl.TestFunction(V), cell_midpoints(msh), x
+
+
+@pytest.mark.parametrize(
+    "w0, w1", [(-0.3, 0.4), (2.0, 2.004), (-150.0, 170.0), (-1000.0, 2000.0), (30.0, 31.0)]
+)
+def test_the_exact_cell_mean_of_tanh(w0, w1):
+    """cell_mean_tanh is (ln cosh w₁ − ln cosh w₀)/(w₁ − w₀) to rounding (Taylor branch
+    below |Δ| = 1e-2: remainder < 1e-14) and its derivatives in the nodal values are
+    those of the exact mean, nonzero where the cell holds the zero of w however steep w
+    is — where the Gauss rule's row ∫ sech² w φ_j underflows to 0 (no Gauss point with
+    |w| < 370: w = −1000 … 2000).  Entries below 1e-16 h, rounding beside the row's
+    O(h) entries, are compared absolutely (e^{−2|w|} in a saturated cell)."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fpetsc
+
+    from fem_drum.formulations.entropy import cell_mean_tanh, sech2
+
+    h = 0.0125
+    w, z, mid, x = _one_cell((w0, w1), h)
+    dx = ufl.Measure("dx", metadata={"quadrature_degree": 4})
+    mean = cell_mean_tanh(w, mid)
+    value = fem.assemble_scalar(fem.form(mean * dx)) / h
+
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 60
+    v0, v1 = mp.mpf(w0), mp.mpf(w1)
+    exact = float((mp.log(mp.cosh(v1)) - mp.log(mp.cosh(v0))) / (v1 - v0))
+    assert abs(value - exact) < 1e-14 * max(1.0, abs(exact)) + 1e-14
+    # d/dw₁ of the exact mean, times h (the cell's integral of the derivative)
+    d1 = float(h * mp.diff(lambda t: (mp.log(mp.cosh(t)) - mp.log(mp.cosh(v0))) / (t - v0), v1))
+    row = fpetsc.assemble_vector(fem.form(ufl.derivative(mean * dx, w, z))).getArray()
+    right = row[np.argmax(x)]
+    assert abs(right - d1) <= 1e-10 * abs(d1) + 1e-16 * h, (right, d1)
+    if w0 < 0 < w1:
+        assert right > 0
+        gauss = fpetsc.assemble_vector(fem.form(sech2(w) * z * dx)).getArray()
+        if min(-w0, w1) >= 1000:
+            assert np.all(gauss == 0.0)  # the former constraint row
+
+
+def test_tanh_has_a_finite_derivative_for_any_w():
+    """UFL's derivative of tanh is nan beyond |w| ≈ 355; entropy.tanh's is the exact
+    sech² (0 in double there) and UFL's own below |w| = 300."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fpetsc
+
+    from fem_drum.formulations import entropy
+
+    dx = ufl.Measure("dx", metadata={"quadrature_degree": 2})
+    for value in (0.0, 0.7, -20.0, 299.0, 400.0, -1000.0):
+        w, z, _, _ = _one_cell((value, value))
+        ours = fpetsc.assemble_vector(fem.form(ufl.derivative(entropy.tanh(w) * dx, w, z)))
+        ufls = fpetsc.assemble_vector(fem.form(ufl.derivative(ufl.tanh(w) * dx, w, z)))
+        got, ref = ours.getArray(), ufls.getArray()
+        assert np.all(np.isfinite(got))
+        np.testing.assert_allclose(got, 0.0125 / 2 * fdw.sech2(value), rtol=1e-13, atol=0)
+        if abs(value) < 300:
+            assert np.array_equal(got, ref)
+        val = fem.assemble_scalar(fem.form(entropy.tanh(w) * dx)) / 0.0125
+        assert val == math.tanh(value)

@@ -44,6 +44,21 @@ def sech2(w):
     return 4 * e / (1 + e) ** 2
 
 
+# above this |w_{i+1} − w_i| sinh overflows: the plain difference of tanh, which does not
+# cancel there (one of the two is ±1 to rounding)
+SINH_OVERFLOW = 700.0
+
+
+def psi_difference(w):
+    """ψ_{i+1} − ψ_i = sinh(w_{i+1} − w_i) sech w_i sech w_{i+1} (no cancellation),
+    tanh w_{i+1} − tanh w_i where sinh would overflow (jumps of 760 at a = 1, R = 32)."""
+    dw = np.diff(w)
+    big = np.abs(dw) >= SINH_OVERFLOW
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = np.sinh(np.where(big, 0.0, dw)) * sech(w[:-1]) * sech(w[1:])
+    return np.where(big, np.tanh(w[1:]) - np.tanh(w[:-1]), d)
+
+
 @dataclass
 class StaticProfileW:
     """The FD solution: nodes x, w = artanh ψ, ψ = tanh w, μ (= −C of eq. 27) and the
@@ -121,7 +136,7 @@ class StaticSolverW:
         """(the node equations, the mass constraint Σ V ψ − mean·2X)."""
         psi = np.tanh(w)
         s, _ = self.drive(psi, scale)
-        dpsi = np.sinh(np.diff(w)) * sech(w[:-1]) * sech(w[1:])  # ψ_{i+1} − ψ_i
+        dpsi = psi_difference(w)  # ψ_{i+1} − ψ_i
         flux = dpsi / self.h
         F = self.V * (w - s - mu)
         F[:-1] -= flux
@@ -235,7 +250,7 @@ def axial_growth_rates(problem: StaticSolverW, profile: StaticProfileW, k: float
     n = w.size
     S = sech2(w)
     dw = np.diff(w)
-    dpsi = np.sinh(dw) * sech(w[:-1]) * sech(w[1:])
+    dpsi = psi_difference(w)
     with np.errstate(invalid="ignore", divide="ignore"):
         face = np.where(np.abs(dw) > 1e-12, dpsi / np.where(dw == 0, 1, dw), sech2(w[:-1]))
     # L ν: face mobility times the difference, summed into both nodes

@@ -72,6 +72,9 @@ LAMBDA_TOL = 1e-9
 
 # the tolerance of the rough first solve when the bound is too far above the spectrum
 ROUGH_TOL = 1e-6
+# where even that fails: loose solves that lower the shift by 10× per stage
+CASCADE_TOL = 1e-3
+CASCADE_STAGES = 8
 
 
 class EigenSolveError(RuntimeError):
@@ -313,15 +316,7 @@ class RadialStability(SteadySolver):
         try:
             values, vecs = self._eig(self.Amat, self.Bmat, shift, nev=nev, vectors=vectors)
         except EigenSolveError:
-            # the bound lies far above the spectrum (strong segregation: F ~ 100), where
-            # the rightmost θ = 1/(σ − shift) are relatively too close to converge: a
-            # loose solve at the bound finds the rightmost σ to ≈ tol·(shift − σ), then
-            # a shift just above it (all eigenvalues lie below it) resolves it
-            rough, _ = self._eig(self.Amat, self.Bmat, shift, nev=1, tol=ROUGH_TOL)
-            margin = 100 * ROUGH_TOL * (shift - rough[0]) + 1e-6 * (1.0 + k * k)
-            values, vecs = self._eig(
-                self.Amat, self.Bmat, rough[0] + margin, nev=nev, vectors=vectors
-            )
+            values, vecs = self._rates_below(shift, k, nev, vectors)
         if not vectors:
             return values
         funcs = []
@@ -331,6 +326,41 @@ class RadialStability(SteadySolver):
             f.x.scatter_forward()
             funcs.append(f)
         return values, funcs
+
+    def _rates_below(self, shift, k, nev, vectors):
+        """The rightmost rates when the bound ``shift`` lies far above the spectrum
+        (strong segregation: F ~ 100), where the rightmost θ = 1/(σ − shift) are
+        relatively too close to converge: a loose solve at the shift finds the
+        rightmost σ to ≈ tol·(shift − σ), then a shift just above it (100 tol times the
+        gap: all eigenvalues lie below it) resolves it.  Where even the loose solve at
+        ROUGH_TOL fails (shift 1.4e4 at a = 0.3, R = 32, where σ ~ 1), the shift is
+        lowered in stages of the looser CASCADE_TOL, each leaving a tenth of the gap,
+        until the full solve converges; its answer must lie below the shift."""
+        margin0 = 1e-6 * (1.0 + k * k)
+        target, tol = shift, ROUGH_TOL
+        for _ in range(CASCADE_STAGES):
+            try:
+                rough, _ = self._eig(self.Amat, self.Bmat, target, nev=1, tol=tol)
+            except EigenSolveError:
+                if tol >= CASCADE_TOL:
+                    raise
+                tol = CASCADE_TOL
+                continue
+            target = rough[0] + 100 * tol * (target - rough[0]) + margin0
+            try:
+                values, vecs = self._eig(self.Amat, self.Bmat, target, nev=nev, vectors=vectors)
+            except EigenSolveError:
+                tol = CASCADE_TOL
+                continue
+            if values[0] >= target:
+                raise EigenSolveError(
+                    f"the rightmost rate {values[0]:g} lies above the lowered shift "
+                    f"{target:g} (k = {k:g})"
+                )
+            return values, vecs
+        raise EigenSolveError(
+            f"no rightmost rate below the shift {shift:g} in {CASCADE_STAGES} stages (k = {k:g})"
+        )
 
     def sigma_max(self, k: float) -> float:
         """The rightmost growth rate at k > 0."""

@@ -16,16 +16,25 @@ In the entropy variable (``unknown = "w"``: the scene's ``model.formulation =
 (1 − |ψ_s| far below 1e-16: w_s = 39 at a = 0.03, R = 32) stay representable.  The
 residual is the entropy formulation's steady constitutive equation with its own helpers
 (:mod:`fem_drum.formulations.entropy`: sech² w without overflow, its exact cell mean for
-1D P1),
+1D P1, tanh with a finite derivative for any w),
 
     ∫ (w − s(tanh w, x) − μ_s) z + ∫ sech² w ∇w·∇z = 0,   ∫ tanh w = mean |Ω|,
 
-the discrete problem that the entropy time stepper relaxes to.  Newton caps |δw| at
-:data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration and judges
-convergence on the increments.  Unlike the time stepper's conservation rows, no row of
-this system degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the mass
-matrix), and only the constraint row's entries −∫ sech² w φ_j fall to 0 there, which
-MUMPS pivots over (condition estimates: tests/test_steady_entropy.py).
+the steady equations of the entropy time stepper.  The constraint integrates tanh w
+exactly on each cell for 1D P1 (:func:`~fem_drum.formulations.entropy.cell_mean_tanh`),
+where the stepper conserves its Gauss rule's ∫ tanh w: where w jumps by hundreds within
+a cell (a ≥ 0.3 at R = 32) every Gauss point of the cell holding the zero of w sees
+tanh w = ±1 to rounding, that ∫ is a step function of the nodal values and its row
+−∫ sech² w φ_j vanishes (the bordered matrix was singular at a = 1, R = 32); the exact
+cell mean moves smoothly with the nodal values.  Both are the same one-parameter family
+of steady states (one per mean); they select members whose means differ by the Gauss
+rule's error (:meth:`SteadySolver.mean_of` measures a state's mean as the constraint
+does).  Newton caps |δw| at :data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per
+iteration and judges convergence on the increments, relative to max(1, max |w|).  No
+row of this system degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the
+mass matrix), and only the constraint row's entries fall to 0 there, which MUMPS pivots
+over (condition estimates and Newton histories: benchmarks/steady_conditioning.py,
+docs/stability.md).
 """
 
 from __future__ import annotations
@@ -171,8 +180,8 @@ class SteadySolver:
 
     def _steady_forms_w(self):
         """The steady equations in w (the entropy formulation's constitutive equation
-        with ∇μ = 0) and the constraint ∫ tanh w, whose row −∫ sech² w φ_j changes with
-        the state."""
+        with ∇μ = 0) and the constraint ∫ tanh w (exact cell means for 1D P1), whose
+        row, its derivative, changes with the state."""
         z = ufl.TestFunction(self.V)
         w, x, dx, form = self.u, self.x, self.dx, self.formulation
         F = (form.mu_source(w, x) * z + ufl.inner(form.gradient_psi(w), ufl.grad(z))) * dx
