@@ -97,7 +97,8 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
                     log.info(f"R = {R:g}, a = {a:g}: {exc2}")
                     rows.append(missing(R, a, time.perf_counter() - start, SPECTRUM_FAILED))
                     continue
-            except EigenSolveError as exc:
+            except (EigenSolveError, RuntimeError) as exc:
+                # RuntimeError: a complex rate from a loose staged eigen solve (R = 32, a = 1)
                 log.info(f"R = {R:g}, a = {a:g}: {exc}")
                 rows.append(missing(R, a, time.perf_counter() - start, SPECTRUM_FAILED))
                 continue
