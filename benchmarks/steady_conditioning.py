@@ -88,6 +88,10 @@ def main():
     for label, a, R, h in CASES:
         t0 = time.perf_counter()
         p = SteadySolver(scene(a, R, h), comm)
+        # the exact-cell-mean constraint (the fallback where the Gauss one fails), as
+        # measured for docs/stability.md
+        p.constraint = "exact"
+        p._mass, p._dmass = p._constraints["exact"]
         state = p.steady_state()
         w_s = p.u.x.array.copy()
         history.clear()

@@ -100,9 +100,9 @@ def test_the_entropy_stepper_relaxes_to_the_newton_state(comm, a):
     sim.set_initial(lambda X: np.tanh(np.interp(X[0], x, w) + 0.2 * np.cos(np.pi * X[0] / R)))
     sim.relax(tol=1e-12, max_steps=400)
     _, relaxed = sim.gather("w")
-    # ⟨ψ⟩ of the relaxed state as the steady constraint integrates tanh w (exact cell
-    # means; the stepper conserves its Gauss rule's ∫ tanh w, which differs by that
-    # rule's error): the same state of the one-parameter family of steady states
+    # ⟨ψ⟩ of the relaxed state as the steady constraint in use integrates tanh w (the
+    # stepper's Gauss rule here; the exact cell means where that fails, which differ by
+    # the rule's error): the same state of the one-parameter family of steady states
     mean = p.mean_of(np.interp(p.V.tabulate_dof_coordinates()[:, 0], x, relaxed))
     sim.close()
     state = p.steady_state(mean=mean, guess_unknown=p.u.x.array.copy())
@@ -401,9 +401,9 @@ def test_the_transient_from_a_homogeneous_start_lands_on_the_steady_state(comm):
         x = np.asarray(x).reshape(w_t.size, -1)[:, 0]
         np.testing.assert_allclose(x, x_s, atol=1e-12)
         mu_t = sim.gather("mu")[1]
-        # Newton at the run's ⟨ψ⟩ as its constraint measures it (exact cell means of
-        # tanh w; the stepper conserves its Gauss rule's, which differs by 1.6e-6 in ψ
-        # here): the same member of the family of steady states
+        # Newton at the run's ⟨ψ⟩ as its constraint in use measures it (the stepper's
+        # Gauss rule here; the exact cell means, where that fails, differ by 1.6e-6 in ψ
+        # at this mesh): the same member of the family of steady states
         state = p.steady_state(mean=p.mean_of(np.interp(xs, x, w_t)), guess_unknown=start)
         _, w_s = p.gather_unknown()
         gaps.append(np.max(np.abs(w_t - w_s)))

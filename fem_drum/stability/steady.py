@@ -20,19 +20,21 @@ residual is the entropy formulation's steady constitutive equation with its own 
 
     ∫ (w − s(tanh w, x) − μ_s) z + ∫ sech² w ∇w·∇z = 0,   ∫ tanh w = mean |Ω|,
 
-the steady equations of the entropy time stepper.  The constraint integrates tanh w
-exactly on each cell for 1D P1 (:func:`~fem_drum.formulations.entropy.cell_mean_tanh`),
-where the stepper conserves its Gauss rule's ∫ tanh w: where w jumps by hundreds within
-a cell (a ≥ 0.3 at R = 32) every Gauss point of the cell holding the zero of w sees
-tanh w = ±1 to rounding, that ∫ is a step function of the nodal values and its row
-−∫ sech² w φ_j vanishes (the bordered matrix was singular at a = 1, R = 32); the exact
-cell mean moves smoothly with the nodal values.  Both are the same one-parameter family
-of steady states (one per mean); they select members whose means differ by the Gauss
-rule's error (:meth:`SteadySolver.mean_of` measures a state's mean as the constraint
-does).  Newton caps |δw| at :data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per
-iteration and judges convergence on the increments, relative to max(1, max |w|).  No
-row of this system degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the
-mass matrix), and only the constraint row's entries fall to 0 there, which MUMPS pivots
+the steady equations of the entropy time stepper, with its constraint (∫ tanh w by the
+residual's Gauss rule).  Where that solve fails (Newton and continuation), for 1D P1 the
+constraint integrates tanh w exactly on each cell instead
+(:func:`~fem_drum.formulations.entropy.cell_mean_tanh`; ``self.constraint`` says which):
+where w jumps by hundreds within a cell every Gauss point of the cell holding the zero
+of w can see tanh w = ±1 to rounding, that ∫ is then a step function of the nodal
+values and its row −∫ sech² w φ_j vanishes (the bordered matrix was singular at a = 1,
+R = 32); the exact cell mean moves smoothly with the nodal values.  Both select members
+of the same one-parameter family of steady states (one per mean), whose means differ by
+the Gauss rule's error (:meth:`SteadySolver.mean_of` measures a state's mean as the
+constraint in use does).  Newton caps |δw| at
+:data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration and judges
+convergence on the increments, relative to max(1, max |w|).  No row of this system
+degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the mass matrix), and
+only the constraint row's entries fall to 0 there, which MUMPS pivots
 over (condition estimates and Newton histories: benchmarks/steady_conditioning.py,
 docs/stability.md).
 """
@@ -50,7 +52,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem_drum.discretisation import build_mesh, quadrature_degree
-from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation
+from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation, sech2
 from fem_drum.physics import Physics
 from fem_drum.scene import Domain, Scene
 from fem_drum.scene.formulation import choose_formulation
@@ -187,9 +189,17 @@ class SteadySolver:
         F = (form.mu_source(w, x) * z + ufl.inner(form.gradient_psi(w), ufl.grad(z))) * dx
         self._F = fem.form(F)
         self._J = fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V)))
+        # two constraints: the time stepper's (∫ tanh w by the residual's Gauss rule,
+        # the default) and the exact cell means (1D P1), taken where the first fails
+        self._constraints = {"gauss": (fem.form(ufl.tanh(w) * dx), fem.form(sech2(w) * z * dx))}
         psi = form.psi_cell_mean(w)
-        self._mass = fem.form(psi * dx)
-        self._dmass = fem.form(ufl.derivative(psi * dx, w, z))
+        if form._use_cell_mean(w):
+            self._constraints["exact"] = (
+                fem.form(psi * dx),
+                fem.form(ufl.derivative(psi * dx, w, z)),
+            )
+        self.constraint = "gauss"
+        self._mass, self._dmass = self._constraints["gauss"]
         self._ones = fpetsc.assemble_vector(fem.form(z * dx))
         self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
 
@@ -224,10 +234,16 @@ class SteadySolver:
         elif self.state is None or self.state.mean != mean:
             self._reset(mean)
         start = self.u.x.array.copy(), self.mu
-        result = self._newton_solve(mean, stol, max_it)
-        if not result.converged:
-            self.u.x.array[:], self.mu = start
-            result = self._continuation(mean, stol, min(max_it, 200) if self.entropy else max_it)
+        try:
+            result = self._solve_from(start, mean, stol, max_it)
+        except SteadyStateError:
+            if self.constraint != "gauss" or "exact" not in getattr(self, "_constraints", {}):
+                raise
+            # where w jumps by hundreds within a cell the Gauss rule's ∫ tanh w is a step
+            # function of the nodal values (its row vanishes): the exact cell means
+            self.constraint = "exact"
+            self._mass, self._dmass = self._constraints["exact"]
+            result = self._solve_from(start, mean, stol, max_it)
         its = result.iterations
         self._sync_psi()
         self.state = SteadyState(self.psi, self.mu, mean, its, unknown=self.u)
@@ -236,15 +252,24 @@ class SteadySolver:
 
     def mean_of(self, values: np.ndarray) -> float:
         """⟨ψ⟩ of the unknown with the dof ``values`` (this rank's, in the layout of
-        ``self.u``) as the constraint measures it (in w: the exact cell means of tanh w
-        for 1D P1, where the time stepper integrates tanh w by its Gauss rule; the two
-        differ by that rule's error, 1e-6 relative at a = 0.5, R = 4, h = 0.1)."""
+        ``self.u``) as the constraint in use measures it (in w: the Gauss rule, as the
+        time stepper, or the exact cell means of tanh w where that failed; the two
+        differ by the rule's error, 1e-6 relative at a = 0.5, R = 4, h = 0.1)."""
         saved = self.u.x.array.copy()
         self.u.x.array[:] = values
         self.u.x.scatter_forward()
         mass = self.comm.allreduce(fem.assemble_scalar(self._mass), op=MPI.SUM)
         self.u.x.array[:] = saved
         return mass / self.volume
+
+    def _solve_from(self, start, mean, stol, max_it):
+        self.u.x.array[:], self.mu = start
+        self.u.x.scatter_forward()
+        result = self._newton_solve(mean, stol, max_it)
+        if not result.converged:
+            self.u.x.array[:], self.mu = start
+            result = self._continuation(mean, stol, min(max_it, 200) if self.entropy else max_it)
+        return result
 
     def _reset(self, mean: float):
         """The flat start: ψ = mean (w = artanh mean)."""
