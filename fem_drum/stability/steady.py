@@ -237,7 +237,7 @@ class SteadySolver:
         try:
             result = self._solve_from(start, mean, stol, max_it)
         except SteadyStateError:
-            if self.constraint != "gauss" or "exact" not in getattr(self, "_constraints", {}):
+            if getattr(self, "constraint", None) != "gauss" or "exact" not in self._constraints:
                 raise
             # where w jumps by hundreds within a cell the Gauss rule's ∫ tanh w is a step
             # function of the nodal values (its row vanishes): the exact cell means
