@@ -16,16 +16,27 @@ In the entropy variable (``unknown = "w"``: the scene's ``model.formulation =
 (1 − |ψ_s| far below 1e-16: w_s = 39 at a = 0.03, R = 32) stay representable.  The
 residual is the entropy formulation's steady constitutive equation with its own helpers
 (:mod:`fem_drum.formulations.entropy`: sech² w without overflow, its exact cell mean for
-1D P1),
+1D P1, tanh with a finite derivative for any w),
 
     ∫ (w − s(tanh w, x) − μ_s) z + ∫ sech² w ∇w·∇z = 0,   ∫ tanh w = mean |Ω|,
 
-the discrete problem that the entropy time stepper relaxes to.  Newton caps |δw| at
+the steady equations of the entropy time stepper, with its constraint (∫ tanh w by the
+residual's Gauss rule).  Where that solve fails (Newton and continuation), for 1D P1 the
+constraint integrates tanh w exactly on each cell instead
+(:func:`~fem_drum.formulations.entropy.cell_mean_tanh`; ``self.constraint`` says which):
+where w jumps by hundreds within a cell every Gauss point of the cell holding the zero
+of w can see tanh w = ±1 to rounding, that ∫ is then a step function of the nodal
+values and its row −∫ sech² w φ_j vanishes (the bordered matrix was singular at a = 1,
+R = 32); the exact cell mean moves smoothly with the nodal values.  Both select members
+of the same one-parameter family of steady states (one per mean), whose means differ by
+the Gauss rule's error (:meth:`SteadySolver.mean_of` measures a state's mean as the
+constraint in use does).  Newton caps |δw| at
 :data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration and judges
-convergence on the increments.  Unlike the time stepper's conservation rows, no row of
-this system degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the mass
-matrix), and only the constraint row's entries −∫ sech² w φ_j fall to 0 there, which
-MUMPS pivots over (condition estimates: tests/test_steady_entropy.py).
+convergence on the increments, relative to max(1, max |w|).  No row of this system
+degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the mass matrix), and
+only the constraint row's entries fall to 0 there, which MUMPS pivots
+over (condition estimates and Newton histories: benchmarks/steady_conditioning.py,
+docs/stability.md).
 """
 
 from __future__ import annotations
@@ -171,15 +182,24 @@ class SteadySolver:
 
     def _steady_forms_w(self):
         """The steady equations in w (the entropy formulation's constitutive equation
-        with ∇μ = 0) and the constraint ∫ tanh w, whose row −∫ sech² w φ_j changes with
-        the state."""
+        with ∇μ = 0) and the constraint ∫ tanh w (exact cell means for 1D P1), whose
+        row, its derivative, changes with the state."""
         z = ufl.TestFunction(self.V)
         w, x, dx, form = self.u, self.x, self.dx, self.formulation
         F = (form.mu_source(w, x) * z + ufl.inner(form.gradient_psi(w), ufl.grad(z))) * dx
         self._F = fem.form(F)
         self._J = fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V)))
-        self._mass = fem.form(ufl.tanh(w) * dx)
-        self._dmass = fem.form(sech2(w) * z * dx)
+        # two constraints: the time stepper's (∫ tanh w by the residual's Gauss rule,
+        # the default) and the exact cell means (1D P1), taken where the first fails
+        self._constraints = {"gauss": (fem.form(ufl.tanh(w) * dx), fem.form(sech2(w) * z * dx))}
+        psi = form.psi_cell_mean(w)
+        if form._use_cell_mean(w):
+            self._constraints["exact"] = (
+                fem.form(psi * dx),
+                fem.form(ufl.derivative(psi * dx, w, z)),
+            )
+        self.constraint = "gauss"
+        self._mass, self._dmass = self._constraints["gauss"]
         self._ones = fpetsc.assemble_vector(fem.form(z * dx))
         self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
 
@@ -214,15 +234,42 @@ class SteadySolver:
         elif self.state is None or self.state.mean != mean:
             self._reset(mean)
         start = self.u.x.array.copy(), self.mu
-        result = self._newton_solve(mean, stol, max_it)
-        if not result.converged:
-            self.u.x.array[:], self.mu = start
-            result = self._continuation(mean, stol, min(max_it, 200) if self.entropy else max_it)
+        try:
+            result = self._solve_from(start, mean, stol, max_it)
+        except SteadyStateError:
+            if getattr(self, "constraint", None) != "gauss" or "exact" not in self._constraints:
+                raise
+            # where w jumps by hundreds within a cell the Gauss rule's ∫ tanh w is a step
+            # function of the nodal values (its row vanishes): the exact cell means
+            self.constraint = "exact"
+            self._mass, self._dmass = self._constraints["exact"]
+            result = self._solve_from(start, mean, stol, max_it)
         its = result.iterations
         self._sync_psi()
         self.state = SteadyState(self.psi, self.mu, mean, its, unknown=self.u)
         self.last_result = result
         return self.state
+
+    def mean_of(self, values: np.ndarray) -> float:
+        """⟨ψ⟩ of the unknown with the dof ``values`` (this rank's, in the layout of
+        ``self.u``) as the constraint in use measures it (in w: the Gauss rule, as the
+        time stepper, or the exact cell means of tanh w where that failed; the two
+        differ by the rule's error, 1e-6 relative at a = 0.5, R = 4, h = 0.1)."""
+        saved = self.u.x.array.copy()
+        self.u.x.array[:] = values
+        self.u.x.scatter_forward()
+        mass = self.comm.allreduce(fem.assemble_scalar(self._mass), op=MPI.SUM)
+        self.u.x.array[:] = saved
+        return mass / self.volume
+
+    def _solve_from(self, start, mean, stol, max_it):
+        self.u.x.array[:], self.mu = start
+        self.u.x.scatter_forward()
+        result = self._newton_solve(mean, stol, max_it)
+        if not result.converged:
+            self.u.x.array[:], self.mu = start
+            result = self._continuation(mean, stol, min(max_it, 200) if self.entropy else max_it)
+        return result
 
     def _reset(self, mean: float):
         """The flat start: ψ = mean (w = artanh mean)."""
@@ -273,6 +320,7 @@ class SteadySolver:
                     capped=np.arange(n_owned),
                     cap=W_INCREMENT_CAP,
                     residual_test=False,
+                    relative_stol=True,
                 )
             else:
                 self._newton = NewtonSolver(
@@ -329,16 +377,27 @@ class SteadySolver:
         self._constants["c"].value = t * target["c"]
 
     def _ramp(self, mean, stol, max_it, path, start=0.0):
-        """Newton along path(t), t from ``start`` to 1, each step from the last state:
+        """Newton along path(t), t from ``start`` to 1, each step from the secant
+        prediction through the last two states (the last state after the first step):
         steps double on success (up to 0.5) and halve on failure (down to 1e-4).
-        Returns (the t reached, the last Newton result)."""
+        Returns (the t reached, the last Newton result).  (In a saturated core w grows
+        about linearly with the drive, w ≈ s(±1, x) − C: the secant predicts it where
+        Newton, capped at |δw| ≤ 2 per iteration, would need |Δw|/2 iterations — 160
+        per quarter of the drive at a = 1, R = 32.)"""
         s, ds, result = start, 0.25, None
+        previous = None  # (t, u, μ) of the state before the last
         while s < 1.0:
             trial = min(1.0, s + ds)
             saved = self.u.x.array.copy(), self.mu
+            if previous is not None:
+                f = (trial - s) / (s - previous[0])
+                self.u.x.array[:] = saved[0] + f * (saved[0] - previous[1])
+                self.mu = saved[1] + f * (saved[1] - previous[2])
+                self.u.x.scatter_forward()
             path(trial)
             result = self._newton_solve(mean, stol, max_it)
             if result.converged:
+                previous = (s, *saved)
                 s, ds = trial, min(2 * ds, 0.5)
                 continue
             self.u.x.array[:], self.mu = saved
