@@ -61,8 +61,9 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
         guess, a_prev = None, None
         for a in a_values:
             start = time.perf_counter()
-            try:
-                r = resolved_point(
+
+            def point(first_guess, R=R, a=a):
+                return resolved_point(
                     base_scene(R, a, 0.1),
                     a,
                     B,
@@ -71,23 +72,15 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
                     tol=tol,
                     max_cells=max_cells,
                     points=points,
-                    guess=guess,
+                    guess=first_guess,
                 )
+
+            try:
+                r = point(guess)
             except SteadyStateError as exc:
                 log.info(f"R = {R:g}, a = {a:g}: {exc}; walking a up from the last state")
                 try:
-                    walked = walk(R, a_prev, a, start_mesh(R, a), guess, comm)
-                    r = resolved_point(
-                        base_scene(R, a, 0.1),
-                        a,
-                        B,
-                        start_mesh(R, a),
-                        comm,
-                        tol=tol,
-                        max_cells=max_cells,
-                        points=points,
-                        guess=walked,
-                    )
+                    r = point(walk(R, a_prev, a, start_mesh(R, a), guess, comm))
                 except SteadyStateError as exc2:
                     log.info(f"R = {R:g}, a = {a:g}: {exc2}")
                     rows.append(missing(R, a, time.perf_counter() - start))
