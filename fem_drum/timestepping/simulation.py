@@ -30,7 +30,6 @@ for the ψ forms).
 
 from __future__ import annotations
 
-import re
 import time as _time
 from dataclasses import asdict, dataclass
 
@@ -52,16 +51,18 @@ from fem_drum.timestepping.schemes import make_scheme
 
 log = get_logger("simulation")
 
-# PETSc's TS and SNES options: they act with time.scheme = "petsc" only
-_TS_OPTION = re.compile(r"-?(fem_drum_)?(ts|snes)_.*")
-
 
 def _refuse_nonlinear_options(petsc_options: dict, scheme: str) -> None:
     """With fem-drum's own schemes Newton is fem-drum's (solver.stol, atol, max_it,
     jacobian; it keeps ψ inside (−1, 1) and caps |δw|): a ``ts_*``/``snes_*`` key of the
     scene is refused before the run, naming it; such a command-line option gets a
     warning now rather than only PETSc's unused-option report at the end."""
-    keys = [k for k in petsc_options if _TS_OPTION.fullmatch(str(k))]
+    from petsc4py import PETSc
+
+    from fem_drum.solver.linear import PREFIX
+    from fem_drum.timestepping.petsc_ts import split_options
+
+    keys = list(split_options(petsc_options)[0])  # the scene's TS and SNES keys
     if keys:
         names = ", ".join(f"scene.solver.petsc.{k}" for k in keys)
         raise PetscOptionError(
@@ -69,14 +70,15 @@ def _refuse_nonlinear_options(petsc_options: dict, scheme: str) -> None:
             'options act with time.scheme = "petsc"; fem-drum\'s own schemes run its '
             "Newton, set by solver.stol, atol, max_it and jacobian"
         )
-    from petsc4py import PETSc
-
-    given = sorted(k for k in PETSc.Options().getAll() if re.fullmatch(r"fem_drum_(ts|snes)_.*", k))
+    ours = {
+        k[len(PREFIX) :]: v for k, v in PETSc.Options().getAll().items() if k.startswith(PREFIX)
+    }
+    given = sorted(split_options(ours)[0])  # the command line's TS and SNES options
     if given:
         log.warning(
             '%s: PETSc\'s TS and SNES options act with time.scheme = "petsc" only; '
             "time.scheme = %r runs fem-drum's Newton (solver.stol, atol, max_it, jacobian)",
-            ", ".join("-" + k for k in given),
+            ", ".join(f"-{PREFIX}{k}" for k in given),
             scheme,
         )
 
