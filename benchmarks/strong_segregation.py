@@ -303,6 +303,12 @@ def main(argv=None):
     p.add_argument("--long", type=float, default=None, help="a = 0.5, R = 4 to this t")
     p.add_argument("--figure", default=None, help="the coarsening figure (PNG path)")
     p.add_argument("--out", default="out/strong")
+    p.add_argument(
+        "--scheme", default=None, help="time.scheme (default: the accuracy preset's, BDF2)"
+    )
+    p.add_argument(
+        "--progress", type=int, default=0, help="print t, Δt and wall every N accepted steps"
+    )
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     out = Path(args.out)
@@ -360,10 +366,22 @@ def main(argv=None):
         if comm.rank == 0:
             write_csv(out / "long_end_state.csv", rows)
         return
+    time_kw = {"scheme": args.scheme} if args.scheme else {}
+    on_step = None
+    if args.progress:
+        t_wall = time.perf_counter()
+
+        def on_step(sim, rec):
+            if len(sim.records) % args.progress == 0:
+                say(
+                    f"  t = {sim.t:.6g}, dt = {rec.dt:.3g}, steps {len(sim.records) - 1}, "
+                    f"wall {time.perf_counter() - t_wall:.0f} s"
+                )
+
     results = []
     for case in cases:
         for start in args.starts:
-            res, _, _ = run(case, start, args.t_end, args.h, comm)
+            res, _, _ = run(case, start, args.t_end, args.h, comm, on_step=on_step, **time_kw)
             say(_brief(res))
             results.append(res)
             if comm.rank == 0:  # after every run: a long sweep keeps what it has

@@ -15,8 +15,17 @@ from dataclasses import dataclass, field
 from fem_drum.scene import toml_io
 from fem_drum.scene import units as _units
 from fem_drum.scene.errors import SceneError, fail
+from fem_drum.scene.noise import SMOOTH_MAX_MODES, smooth_modes
 from fem_drum.scene.presets import ACCURACY_PRESETS
-from fem_drum.scene.sections import Domain, Initial, Model, Output, Solver, Time
+from fem_drum.scene.sections import (
+    SMOOTH_WAVELENGTH,
+    Domain,
+    Initial,
+    Model,
+    Output,
+    Solver,
+    Time,
+)
 from fem_drum.scene.units import Units
 
 
@@ -52,6 +61,16 @@ class Scene:
         for length in (2 * d.half_width, d.L):  # the noise lattice's indices stay exact
             if dx is not None and length is not None and not length / dx < 2**52:
                 fail("initial.noise_dx", dx, f"must be at least {length:g} / 2^52 (the drum)")
+        if self.initial.noise == "smooth" and self.initial.amplitude > 0:
+            lam = dx or SMOOTH_WAVELENGTH
+            nm, nn = smooth_modes(lam, d.half_width, d.L)
+            if nm * nn > SMOOTH_MAX_MODES:
+                fail(
+                    "initial.noise_dx",
+                    lam,
+                    f"the smooth noise's shortest wavelength gives {nm} × {nn} modes on "
+                    f"this drum, more than {SMOOTH_MAX_MODES}: give a longer one",
+                )
 
     @classmethod
     def from_dict(cls, data: dict) -> Scene:

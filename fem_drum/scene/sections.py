@@ -26,7 +26,7 @@ from fem_drum.scene.errors import (
     whole,
 )
 from fem_drum.scene.geometry import FreeSurface, depth_of_filling
-from fem_drum.scene.noise import lattice_noise
+from fem_drum.scene.noise import lattice_noise, smooth_noise
 from fem_drum.scene.presets import ACCURACY_PRESETS
 
 # the names of fem_drum.formulations.FORMULATIONS (kept here: the scene imports no UFL),
@@ -34,6 +34,12 @@ from fem_drum.scene.presets import ACCURACY_PRESETS
 FORMULATION_NAMES = ("auto", "artanh", "log_free", "entropy")
 # initial.start: the homogeneous mixture (mean + noise) or the steady radial state + noise
 INITIAL_STARTS = ("mixture", "radial_steady")
+# initial.noise: the hashed lattice, multilinear between its points, or a smooth
+# random Fourier series (fem_drum.scene.noise)
+INITIAL_NOISES = ("lattice", "smooth")
+# the smooth noise's shortest wavelength unless initial.noise_dx says (lengths in the
+# paper's units: about twice the width of an interface)
+SMOOTH_WAVELENGTH = 2.0
 # the largest length a scene may give: q = R² and the mesh coordinates stay finite
 MAX_LENGTH = 1e150
 _PETSC_KEY = re.compile(r"-?[A-Za-z][A-Za-z0-9_]*")
@@ -207,10 +213,23 @@ class Initial:
     mean.  The perturbation of ψ is sech² w_s δ: it sits at the interfaces, where the
     axial instability grows, and vanishes in saturated cores.
 
-    The noise is a function of position, not of the mesh or of the MPI layout: values
-    drawn from a seeded counter-based hash on a lattice of spacing ``noise_dx``
-    (default: the mesh size), interpolated (multi)linearly.  A user ``function``
-    ``f(x) -> ψ₀`` (x of shape (3, n), as DOLFINx passes it) replaces mean + noise.
+    The noise is a function of position, not of the mesh or of the MPI layout:
+
+    - ``noise = "lattice"`` (default): values drawn from a seeded counter-based hash on
+      a lattice of spacing ``noise_dx`` (default: the mesh size), interpolated
+      (multi)linearly;
+    - ``noise = "smooth"``: ``amplitude`` · tanh g, g a seeded random Fourier series
+      with no wavelength shorter than ``noise_dx`` (default :data:`SMOOTH_WAVELENGTH`)
+      and the mean square of uniform noise on (−1, 1)
+      (:func:`fem_drum.scene.noise.smooth_noise`): within ±``amplitude``, of mean
+      square about 0.2 amplitude² against the lattice noise's amplitude²/3.
+      The lattice noise has kinks at its lattice points; on a mesh finer than the
+      lattice they relax at grid-scale rates, which an adaptive run resolves with tiny
+      steps (Δt ≈ 1e-7 at h = 0.0625 from the radial steady state, measured); the
+      smooth noise has nothing below its wavelength.
+
+    A user ``function`` ``f(x) -> ψ₀`` (x of shape (3, n), as DOLFINx passes it)
+    replaces mean + noise.
     """
 
     mean: float = 0.0
@@ -219,6 +238,7 @@ class Initial:
     noise_dx: float | None = None
     function: Callable | None = field(default=None, compare=False)
     start: str = "mixture"
+    noise: str = "lattice"
 
     def __post_init__(self):
         finite("initial.mean", self.mean)
@@ -239,6 +259,7 @@ class Initial:
         if self.function is not None and not callable(self.function):
             fail("initial.function", self.function, "must be callable f(x) -> values")
         choice("initial.start", self.start, INITIAL_STARTS)
+        choice("initial.noise", self.noise, INITIAL_NOISES)
         if self.start == "radial_steady" and self.function is not None:
             fail(
                 "initial.start",
@@ -260,6 +281,10 @@ class Initial:
             return values
         if self.amplitude == 0:
             return np.full(x.shape[1], float(self.mean))
+        if self.noise == "smooth":
+            lam = self.noise_dx or SMOOTH_WAVELENGTH
+            u = smooth_noise(x, lam, domain.half_width, self.seed, domain.L)
+            return self.mean + self.amplitude * u
         dx = self.noise_dx or domain.h
         u = lattice_noise(x, dx, domain.half_width, self.seed, domain.L)
         return self.mean + self.amplitude * (2.0 * u - 1.0)
