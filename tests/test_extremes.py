@@ -239,7 +239,11 @@ STRONG_ENERGY_TOL = 0.0
 
 def strong_params():
     for case in strong.CASES:
-        if case.name == "R64":  # not run to t = 2·10⁴ in the session that wrote this
+        # R64 is measured, not asserted (docs/stability.md): it needs backward Euler
+        # (BDF2, the presets' scheme, fails early in its transient), takes about 40 min
+        # a start, and on its mesh F rose in 24 steps (by ≤ 1.1e-5 of its decrease),
+        # beyond the zero tolerance the other cases meet
+        if case.name == "R64":
             continue
         for start in strong.STARTS:
             yield pytest.param(
