@@ -100,6 +100,30 @@ def test_2d_saturated_start_is_representable(comm):
         sim.close()
 
 
+@pytest.mark.mpi
+def test_2d_entropy_start_is_steady_on_the_2d_mesh(comm):
+    """R = 16, a = 0.03 (entropy form, 1 − ψ_s(0) ≈ 1e-9), 64 × 4 cells: the 1D steady
+    state is not steady on triangles (its mobility is the exact cell mean of sech² w,
+    theirs Gauss points; here it differs from the strip's state by ≈ 0.04 in w), so the
+    start is relaxed on a strip of the same cells: without noise it then stays where it
+    is, to Newton's tolerance (stol 1e-10 on the increments of w, per step to t = 1).
+    """
+    sc = scene(R=16.0, L=4.0, h=0.5)
+    sim = Simulation(sc, comm)
+    assert sim.formulation.name == "entropy"
+    x, w0 = sim.gather("w")
+    ref = SteadySolver(sc, MPI.COMM_SELF, "w")
+    xs, ws = ref.gather(ref.steady_state().unknown)
+    ref.destroy()
+    assert np.max(np.abs(w0 - np.interp(x[:, 0], xs, ws))) > 1e-3  # why the strip
+    sim.advance(1.0)
+    _, w1 = sim.gather("w")
+    steps = len(sim.records) - 1
+    # a fixed point of each step: Newton's first increment (in w) is below its stol
+    assert np.max(np.abs(w1 - w0)) < steps * 1e-10
+    sim.close()
+
+
 def test_start_is_validated():
     with pytest.raises(SceneError, match="initial.start"):
         Initial(start="steady")

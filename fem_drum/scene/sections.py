@@ -211,7 +211,11 @@ class Initial:
     same at every y, plus the noise added to w = artanh ψ: ψ₀ = tanh(w_s + δ), δ the
     noise of half-width ``amplitude``, then shifted by a constant (in w) to the exact
     mean.  The perturbation of ψ is sech² w_s δ: it sits at the interfaces, where the
-    axial instability grows, and vanishes in saturated cores.
+    axial instability grows, and vanishes in saturated cores.  In 2D the 1D state is
+    first relaxed on a strip of the mesh's cells across and two along, so that it is
+    the 2D discretisation's own y-independent steady state (the 1D entropy form's
+    exact cell mean of sech² w differs from the triangles' Gauss points); with
+    ``noise = "smooth"`` the start has no grid-scale structure at all.
 
     The noise is a function of position, not of the mesh or of the MPI layout:
 

@@ -30,6 +30,7 @@ for the ψ forms).
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from dataclasses import asdict, dataclass
 
@@ -86,6 +87,8 @@ def _refuse_nonlinear_options(petsc_options: dict, scheme: str) -> None:
 # constant shifts of the unknown at most, to restore ∫ψ where it changed by more than
 # Newton's tolerance (each is one Newton step on the shift)
 MASS_SHIFTS = 4
+# the 2D radial steady start: the strip's relaxation stops when no ψ changes by more
+STRIP_TOL = 1e-11
 
 
 class StepFailure(RuntimeError):
@@ -190,17 +193,21 @@ class Simulation:
         self.records: list[StepRecord] = []
         init = scene.initial  # mean + noise: shifted to the exact mean on the mesh
         if init.start == "radial_steady":
-            self.set_initial_unknown(self._radial_steady_start(), mean=init.mean)
+            self.set_initial_unknown(self._radial_steady_start(mesh is None), mean=init.mean)
         else:
             mean = init.mean if init.function is None and init.amplitude > 0 else None
             self.set_initial(lambda x: init.evaluate(x, scene.domain), mean=mean)
 
-    def _radial_steady_start(self):
+    def _radial_steady_start(self, own_mesh: bool = True):
         """w₀(x) = w_s(x) + noise (``initial.start = "radial_steady"``): the steady radial
         state of the scene, found by :class:`~fem_drum.stability.SteadySolver` in the
         unknown of this run's formulation (ψ or w) on the radial interval with the same
         cells across, on each rank alone (the same 1D problem everywhere: the start
-        does not depend on the partition), as a function of x that adds the noise in w."""
+        does not depend on the partition), as a function of x that adds the noise in w.
+
+        In 2D (on the scene's own structured mesh) that state is then relaxed on a strip
+        of the same cells, two along (:meth:`_strip_relaxed`): the y-independent steady
+        state of the 2D discretisation itself."""
         from fem_drum.scene.formulation import resolved
         from fem_drum.stability.steady import SteadySolver
 
@@ -213,6 +220,8 @@ class Simulation:
         finally:
             solver.destroy()
         ws = us if unknown == "w" else np.arctanh(us)
+        if scene.domain.L is not None and own_mesh:
+            xs, ws = self._strip_relaxed(xs, ws)
         noisy = init.amplitude > 0
 
         def w0(x):
@@ -222,6 +231,47 @@ class Simulation:
             return w
 
         return w0
+
+    def _strip_relaxed(self, xs: np.ndarray, ws: np.ndarray):
+        """(x, w) of the 1D steady state relaxed on a strip of this mesh's cells across
+        and two along (no noise, on each rank alone), by growing backward Euler steps.
+
+        The 1D state is not exactly steady on triangles: the entropy form's mobility
+        is the exact cell mean of sech² w on intervals and Gauss points on triangles,
+        and their quadratures of the nonlinear terms differ.  The difference relaxes at
+        grid-scale rates, which an adaptive run would resolve with steps of 1e-7
+        (measured at R = 16, h_x = 0.0625); relaxed on the strip it costs a few steps
+        of the strip's few unknowns.  A y-independent state on the strip is one on the
+        full mesh (the same cells across, the same diagonals)."""
+        d = self.scene.domain
+        nx, ny = d.cells()
+        hy = d.L / ny
+        strip = dataclasses.replace(
+            self.scene,
+            domain=dataclasses.replace(d, L=2 * hy, nx=nx, ny=2),
+            initial=dataclasses.replace(self.scene.initial, amplitude=0.0, start="mixture"),
+            model=dataclasses.replace(self.scene.model, formulation=self.formulation.name),
+        )
+        sim = Simulation(strip, MPI.COMM_SELF)
+        try:
+            sim.set_initial_unknown(lambda x: np.interp(x[0], xs, ws), mean=self.scene.initial.mean)
+            change = sim.relax(tol=STRIP_TOL, dt0=1e-6, growth=4.0, max_steps=400)
+            x, u = sim.gather(sim.formulation.unknown)
+        finally:
+            sim.close()
+        log.info(
+            "radial steady start: relaxed on a strip of %d × 2 cells in %d steps (last "
+            "change %.1e)",
+            nx,
+            len(sim.records) - 1,
+            change,
+        )
+        row = np.isclose(x[:, 1], 0.0)
+        order = np.argsort(x[row, 0])
+        values = u[row][order]
+        if sim.formulation.unknown == "psi":
+            values = np.arctanh(values)
+        return x[row, 0][order], values
 
     def set_initial_unknown(self, w0, mean: float):
         """Start from w₀ = artanh ψ₀ given as a function of x (states as saturated as w
