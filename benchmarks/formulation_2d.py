@@ -48,9 +48,7 @@ def make(variant: str, args, comm):
         model=dataclasses.replace(scene.model, formulation=form),
         # the same noise on h/2 (its lattice is the mesh size unless given)
         initial=dataclasses.replace(scene.initial, noise_dx=scene.domain.h),
-        time=dataclasses.replace(
-            scene.time, scheme="bdf2", adaptive=False, dt=args.dt
-        ),
+        time=dataclasses.replace(scene.time, scheme="bdf2", adaptive=False, dt=args.dt),
     )
     return Simulation(scene, comm)
 
@@ -71,7 +69,11 @@ def main(argv=None):
     p.add_argument("--out", default=None, help="write formulation_2d.csv here")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
-    say = print if comm.rank == 0 else (lambda *a, **k: None)
+
+    def say(msg):
+        if comm.rank == 0:
+            print(msg, flush=True)
+
     variants = ["artanh", "entropy", "auto", "artanh-h/2"]
     sims = {v: make(v, args, comm) for v in variants}
     say(
@@ -105,13 +107,14 @@ def main(argv=None):
                 row[f"{v}_wall_per_step"] = wall[v] / steps
                 row[f"{v}_newton_per_step"] = float(np.mean(h["newton_its"][1:]))
             rows.append(row)
+            base = row["artanh_wall_per_step"]
             say(
                 f"t = {t:g}: max|ψ_entropy − ψ_artanh| = {row['entropy_vs_artanh']:.2e}, "
                 f"auto − artanh {row['auto_vs_artanh']:.1e}, discretisation "
                 f"max|ψ(h) − ψ(h/2)| = {row['h_vs_h2']:.2e}; wall per step "
                 + ", ".join(f"{v} {row[f'{v}_wall_per_step'] * 1e3:.1f} ms" for v in variants)
-                + f"; entropy/artanh {row['entropy_wall_per_step'] / row['artanh_wall_per_step']:.2f}"
-                f", auto/artanh {row['auto_wall_per_step'] / row['artanh_wall_per_step']:.2f}; "
+                + f"; entropy/artanh {row['entropy_wall_per_step'] / base:.2f}"
+                f", auto/artanh {row['auto_wall_per_step'] / base:.2f}; "
                 "Newton its per step "
                 + ", ".join(f"{v} {row[f'{v}_newton_per_step']:.2f}" for v in variants)
             )
