@@ -117,3 +117,31 @@ def test_strong_segregation_and_rule_scripts_tiny(tmp_path):
         (row,) = list(csv.DictReader(fh))
     assert row["auto_picks"] == "entropy" and row["entropy_status"] == "ran"
     assert row["psi_form"].startswith("stopped")
+
+
+def test_formulation_2d_tiny(tmp_path):
+    """benchmarks/formulation_2d.py on the Fig. 4 scene for two steps: "auto" is the ψ
+    form there (its ψ equals the artanh run's exactly), the entropy form agrees with it
+    to well within the h → h/2 change, and the CSV has one row per comparison time."""
+    subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "benchmarks" / "formulation_2d.py"),
+            "--t-end",
+            "2",
+            "--every",
+            "1",
+            "--compare",
+            "2",
+            "--out",
+            str(tmp_path),
+        ],
+        check=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    with open(tmp_path / "formulation_2d.csv") as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert float(row["auto_vs_artanh"]) == 0.0
+    assert float(row["entropy_vs_artanh"]) < float(row["h_vs_h2"])
