@@ -186,7 +186,8 @@ def fit_exponent(R, lam):
 def markdown(rows, keys, fmt):
     head = "| " + " | ".join(keys) + " |\n|" + "---|" * len(keys) + "\n"
     return head + "".join(
-        "| " + " | ".join(fmt.get(k, "{}").format(r[k]) for k in keys) + " |\n" for r in rows
+        "| " + " | ".join(fmt.get(k, "{}").format(r.get(k, float("nan"))) for k in keys) + " |\n"
+        for r in rows
     )
 
 
@@ -277,7 +278,7 @@ def figures(rows, lines, out: Path):
 
     R = np.array([r["R"] for r in rows])
     a = np.array([r["a"] for r in rows])
-    reg = np.array([r["regime"] for r in rows])
+    reg = np.array([int(r["regime"]) for r in rows])
     fig, ax = plt.subplots(figsize=(8.6, 4.6))
     colours = {-1: "C8", 0: "C7", 1: "C0", 2: "C3", 3: "C1", 4: "C4", 5: "k"}
     for k in np.unique(reg):
@@ -327,6 +328,11 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--cells", nargs="+", metavar="R:a", help="only these cells, no lines")
     parser.add_argument("--merge", action="store_true", help="merge into the --data tables")
     parser.add_argument("--data", default=str(REPO / "docs/data"), help="stored tables")
+    parser.add_argument(
+        "--computed",
+        default=None,
+        help="take the cells from this phase_aR_computed.csv instead of computing them",
+    )
     args = parser.parse_args(argv)
     out = prepare_folder(args.out, comm)
     start = time.perf_counter()
@@ -340,7 +346,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     if args.R:
         R_values = args.R
         line_R = [R for R in line_R if R <= max(args.R)]
-    if args.cells:
+    if args.computed:
+        rows = read_rows(Path(args.computed))
+    elif args.cells:
         rows = []
         for R, a_list in parse_cells(args.cells).items():
             rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points)
@@ -350,7 +358,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     keys0 = [k for k in rows[0] if k != "regime_name"]
     write_columns(out / "phase_aR_computed.csv", {k: [r[k] for r in rows] for k in keys0}, comm)
     lines = {}
-    if not args.cells:
+    if not (args.cells or args.computed):
         for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
             line = []
             for R in line_R:
@@ -363,8 +371,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         wl = merged(read_rows(data / "wavelength.csv"), wl, key=("line", "R"))
         order = [r["line"] for r in wl]
         lines = {label: [r for r in wl if r["line"] == label] for label in dict.fromkeys(order)}
-    table_keys = [k for k in rows[0] if k != "regime_name"]
-    cols = {k: [r[k] for r in rows] for k in table_keys}
+    # every column any row has (a stored table rebuilt from a log lacks some: nan there)
+    table_keys = [k for k in dict.fromkeys(k for r in rows for k in r) if k != "regime_name"]
+    cols = {k: [r.get(k, float("nan")) for r in rows] for k in table_keys}
     write_columns(out / "phase_aR.csv", cols, comm)
     wl_keys = ("line", "R", "a", "regime", "resolved", "wavelength", "k_star", "sigma_star", "h")
     wl_cols = {k: [r[k] for r in wl] for k in wl_keys}
