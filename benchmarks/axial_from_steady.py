@@ -6,8 +6,9 @@ picks there) it computes λ₀ and σ(k_n) at the periodic wavenumbers k_n = 2π
 n = 1…8, on the run's radial mesh (``--nx`` cells across, or 2R/h) and on one
 ``--refine`` times finer, then runs the 2D scene on an anisotropic structured mesh
 (``--nx`` across, ``--ny`` along) to ``--t-end`` on all ranks.  The start is the
-y-independent steady state of the 2D mesh itself (relaxed on a strip of the same cells,
-:func:`strip_state`) plus noise in w: band-limited (:func:`smooth_noise`, default) or
+y-independent steady state of the 2D mesh itself (the scene's ``initial.start =
+"radial_steady"``, which relaxes the 1D state on a strip of the same cells:
+``Simulation.radial_profile``) plus noise in w: band-limited (:func:`smooth_noise`, default) or
 the scene's lattice noise (``--noise-modes 0``).  docs/stability.md: h_y = 2 has a
 spurious axial mode at R = 16, h_y = 1 does not; h_x = 0.0625 settles σ(k).
 
@@ -34,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -125,39 +125,6 @@ def output_times(t_end, every, dense_every=None, dense_until=0.0):
 FIELDS = ["t", "steps", "dt", "wall", "A", "x_A", "mass_drift", "log10_gap"] + [
     f"a{n}" for n in range(1, MODES + 1)
 ]
-
-
-def strip_state(scene, comm):
-    """The 2D mesh's own y-independent steady state: (x, w) of the radial steady state
-    relaxed on a strip of the same cells (two cells along, no noise).
-
-    The radial steady state of the 1D solver is not exactly steady on the 2D mesh (its
-    quadrature of the mobility differs: the exact cell mean on intervals, Gauss points
-    on triangles); the difference relaxes at grid-scale rates (≈ (h_x/π)⁻⁴), which the
-    adaptive step resolves with Δt ≈ 1e-7 at h_x = 0.0625.  On a strip of the same cells
-    the y-independent discrete state is the full mesh's, and costs nothing to relax."""
-    from mpi4py import MPI
-
-    from fem_drum.timestepping import Simulation
-
-    d = scene.domain
-    nx, ny = d.cells()
-    hy = d.L / ny
-    domain = dataclasses.replace(d, L=2 * hy, ny=2, nx=nx)
-    initial = dataclasses.replace(scene.initial, amplitude=0.0)
-    sc = dataclasses.replace(scene, domain=domain, initial=initial)
-    sim = Simulation(sc, MPI.COMM_SELF)
-    change = sim.relax(tol=1e-11, dt0=1e-6, growth=4.0, max_steps=400)
-    x, w = sim.gather(sim.formulation.unknown)
-    sim.close()
-    keep = np.isclose(x[:, 1], 0.0)
-    order = np.argsort(x[keep, 0])
-    xs, ws = x[keep, 0][order], w[keep][order]
-    if comm.rank == 0:
-        print(f"strip relaxed ({len(sim.records) - 1} steps, last change {change:.1e})", flush=True)
-    if sim.formulation.unknown == "psi":
-        ws = np.arctanh(ws)
-    return xs, ws
 
 
 def noisy(scene, xs, ws, smooth=None, taper=0.0):
@@ -258,8 +225,8 @@ def run(args):
         return
 
     start = time.perf_counter()
-    strip = strip_state(scene, comm)
-    sim = Simulation(scene, comm)
+    sim = Simulation(scene, comm)  # starts from the strip-relaxed radial steady state
+    strip = sim.radial_profile
     wall0 = 0.0
     steps0 = 0
     csv_path = out / "modes.csv"
@@ -283,11 +250,10 @@ def run(args):
     if restarted and comm.rank == 0:
         mass0 = float(json.loads((out / "mass0.json").read_text())["mass0"])
     elif not restarted:
-        if strip is not None:
-            smooth = (args.noise_modes, args.noise_wavelength) if args.noise_modes else None
-            sim.set_initial_unknown(
-                noisy(scene, *strip, smooth, args.noise_taper), mean=scene.initial.mean
-            )
+        smooth = (args.noise_modes, args.noise_wavelength) if args.noise_modes else None
+        sim.set_initial_unknown(
+            noisy(scene, *strip, smooth, args.noise_taper), mean=scene.initial.mean
+        )
         mass0 = sim.mass()
         if comm.rank == 0:
             (out / "mass0.json").write_text(json.dumps({"mass0": mass0}))

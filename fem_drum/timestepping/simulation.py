@@ -192,6 +192,8 @@ class Simulation:
         self.t = 0.0
         self.records: list[StepRecord] = []
         init = scene.initial  # mean + noise: shifted to the exact mean on the mesh
+        # (x, w) of the radial steady state the run started from (radial_steady only)
+        self.radial_profile: tuple[np.ndarray, np.ndarray] | None = None
         if init.start == "radial_steady":
             self.set_initial_unknown(self._radial_steady_start(mesh is None), mean=init.mean)
         else:
@@ -222,6 +224,7 @@ class Simulation:
         ws = us if unknown == "w" else np.arctanh(us)
         if scene.domain.L is not None and own_mesh:
             xs, ws = self._strip_relaxed(xs, ws)
+        self.radial_profile = (xs, ws)
         noisy = init.amplitude > 0
 
         def w0(x):
