@@ -53,21 +53,26 @@ def base_scene(R: float, a: float, h: float) -> Scene:
     )
 
 
-def sweep(R_values, a_values, comm, tol, max_cells, points):
+def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None):
     """One resolved point per (R, a), a ascending per R, each starting from its
-    neighbour's state."""
+    neighbour's state (the first from ``guess``, (x, w), if given).  ``h0``: the first
+    mesh (default :func:`start_mesh`).  Where neither Newton from the guess nor the
+    walk in a finds the state, the walk is tried again on h/2, h/4, … while the mesh
+    has at most ``max_cells`` cells (R = 64, a = 0.3: found on h = 0.003125, not on
+    0.0125)."""
     rows = []
     for R in R_values:
-        guess, a_prev = None, None
+        a_prev = None
         for a in a_values:
             start = time.perf_counter()
+            h_start = h0 or start_mesh(R, a)
 
-            def point(first_guess, R=R, a=a):
+            def point(first_guess, h, R=R, a=a):
                 return resolved_point(
                     base_scene(R, a, 0.1),
                     a,
                     B,
-                    start_mesh(R, a),
+                    h,
                     comm,
                     tol=tol,
                     max_cells=max_cells,
@@ -76,19 +81,31 @@ def sweep(R_values, a_values, comm, tol, max_cells, points):
                 )
 
             try:
-                r = point(guess)
+                r = point(guess, h_start)
             except SteadyStateError as exc:
                 log.info(f"R = {R:g}, a = {a:g}: {exc}; walking a up from the last state")
-                try:
-                    r = point(walk(R, a_prev, a, start_mesh(R, a), guess, comm))
-                except SteadyStateError as exc2:
-                    log.info(f"R = {R:g}, a = {a:g}: {exc2}")
-                    rows.append(missing(R, a, time.perf_counter() - start))
-                    guess = None
-                    continue
-                except EigenSolveError as exc2:
-                    log.info(f"R = {R:g}, a = {a:g}: {exc2}")
-                    rows.append(missing(R, a, time.perf_counter() - start, SPECTRUM_FAILED))
+                r, h, outcome = None, h_start, "no steady state found"
+                while r is None:
+                    try:
+                        if a_prev is not None and guess is not None:
+                            r = point(walk(R, a_prev, a, h, guess, comm), h)
+                        elif h == h_start:
+                            raise exc  # nothing to walk from, and tried on this mesh
+                        else:
+                            r = point(None, h)
+                    except SteadyStateError as exc2:
+                        log.info(f"R = {R:g}, a = {a:g}, h = {h:g}: {exc2}")
+                        if 2 * round(2 * R / h) > max_cells:
+                            break
+                        h /= 2
+                    except EigenSolveError as exc2:
+                        log.info(f"R = {R:g}, a = {a:g}: {exc2}")
+                        outcome = SPECTRUM_FAILED
+                        break
+                if r is None:
+                    rows.append(missing(R, a, time.perf_counter() - start, outcome))
+                    if outcome != SPECTRUM_FAILED:
+                        guess = None
                     continue
             except (EigenSolveError, RuntimeError) as exc:
                 # RuntimeError: a complex rate from a loose staged eigen solve (R = 32, a = 1)
@@ -328,6 +345,10 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--cells", nargs="+", metavar="R:a", help="only these cells, no lines")
     parser.add_argument("--merge", action="store_true", help="merge into the --data tables")
     parser.add_argument("--data", default=str(REPO / "docs/data"), help="stored tables")
+    parser.add_argument("--h0", type=float, default=None, help="the first mesh of --cells")
+    parser.add_argument(
+        "--guess", default=None, help="CSV (x, w columns) of a state to start --cells from"
+    )
     parser.add_argument(
         "--computed",
         default=None,
@@ -350,8 +371,12 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         rows = read_rows(Path(args.computed))
     elif args.cells:
         rows = []
+        guess = None
+        if args.guess:
+            xw = np.loadtxt(args.guess, delimiter=",", ndmin=2)
+            guess = (xw[:, 0], xw[:, 1])
         for R, a_list in parse_cells(args.cells).items():
-            rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points)
+            rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points, args.h0, guess)
     else:
         rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
     # the computed rows first, before anything that could fail

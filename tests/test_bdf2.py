@@ -151,6 +151,70 @@ def test_controller_keeps_bdf2_zero_stable_and_avoids_slivers():
     assert step == pytest.approx(0.75)
 
 
+def _formulations():
+    from fem_drum.formulations import make_formulation
+    from fem_drum.physics import Physics
+    from fem_drum.scene import Domain, Model
+
+    physics = Physics.from_scene(Model(a=A, b=B), Domain(R=R, h=0.2))
+    return make_formulation("artanh", physics), make_formulation("entropy", physics)
+
+
+def test_guard_refuses_an_extrapolation_past_the_bound():
+    """BDF2's ψ* = ψₙ + c(ψₙ − ψₙ₋₁) (c = b/a = ω²/(1 + 2ω) = 1/3 at ω = 1) at the
+    node of the R = 64 failure (w from 1.1 to 3.9 in a step, docs/performance.md) lies
+    beyond 1, so that step has no admissible solution where the flux is small: the
+    guard refuses it, in ψ and in w alike; it accepts the same node moving away from
+    the bound, and any step with c = 0 (backward Euler)."""
+    from fem_drum.timestepping.schemes import BDF2, extrapolation_admissible
+
+    artanh, entropy = _formulations()
+    a, b = BDF2.coefficients(1.0)
+    c = b / a
+    assert c == pytest.approx(1 / 3)
+    w_old, w_new = np.array([1.1]), np.array([3.9])
+    assert np.tanh(w_new) + c * (np.tanh(w_new) - np.tanh(w_old)) > 1
+    for form in (artanh, entropy):
+
+        def gaps(w, form=form):
+            return form.log_gaps(form.unknown_of(np.tanh(w)) if form is artanh else w)
+
+        assert not extrapolation_admissible(gaps(w_new), gaps(w_old), c)
+        assert not extrapolation_admissible(gaps(-w_new), gaps(-w_old), c)
+        assert extrapolation_admissible(gaps(w_old), gaps(w_new), c)
+        assert extrapolation_admissible(gaps(w_new), gaps(w_old), 0.0)
+
+
+@pytest.mark.parametrize("w", [5.0, 150.0, -150.0])
+def test_guard_threshold_in_w(w):
+    """For a node moving towards saturation by δ in w (g = 1 − |ψ| ≈ 2e^{−2|w|}), the
+    extrapolation keeps the headroom iff (c + H) gₙ ≥ c gₙ₋₁, i.e.
+    δ ≤ ½ ln((c + H)/c) (ω = 1: ½ ln 2.5): the entropy form's logarithmic gaps decide
+    it on either side of that δ at |w| = 150, where 1 − |ψ| ≈ 1e-130 rounds to 0 in ψ
+    (the exact ratio e^{2δ} of the gaps holds there to 1e-13; at |w| = 5 the term
+    e^{−2|w|} of g moves the threshold by 5e-5)."""
+    from fem_drum.timestepping.schemes import BDF2_HEADROOM, extrapolation_admissible
+
+    _, entropy = _formulations()
+    c = 1 / 3
+    threshold = 0.5 * np.log((c + BDF2_HEADROOM) / c)
+    assert threshold == pytest.approx(0.5 * np.log(2.5))
+    sign = np.sign(w)
+    for delta, ok in ((threshold - 1e-3, True), (threshold + 1e-3, False)):
+        old, new = np.array([w - sign * delta]), np.array([w])
+        verdict = extrapolation_admissible(entropy.log_gaps(new), entropy.log_gaps(old), c)
+        assert verdict is ok, (w, delta)
+
+
+def test_log_gaps_of_w_agree_with_those_of_psi():
+    """ln(1 ∓ ψ) from w (no rounding) and from ψ = tanh w agree where ψ is representable."""
+    artanh, entropy = _formulations()
+    w = np.linspace(-8.0, 8.0, 33)  # 1 − |ψ| ≥ 2e-7: ψ carries it to 1e-9 relative
+    for from_w, from_psi in zip(entropy.log_gaps(w), artanh.log_gaps(np.tanh(w))):
+        assert np.allclose(from_w, from_psi, rtol=1e-8, atol=1e-12)
+    assert np.all(np.isfinite(entropy.log_gaps(np.array([-800.0, 800.0]))))
+
+
 def test_scene_accepts_bdf2_and_refuses_bad_combinations():
     from fem_drum.scene import SceneError, Time
 

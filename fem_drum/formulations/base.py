@@ -138,7 +138,21 @@ class Formulation:
         with np.errstate(divide="ignore"):
             return np.log10(1.0 - np.abs(self.psi_of(u0)))
 
+    def log_gaps(self, u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(ln(1 − ψ), ln(1 + ψ)) from values of the unknown: the distances to ±1 as
+        logarithms (BDF2's guard,
+        :func:`fem_drum.timestepping.schemes.extrapolation_admissible`)."""
+        psi = self.psi_of(u0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log1p(-psi), np.log1p(psi)
+
     # ------------------------------------------------------------ admissibility
+    @property
+    def confined(self) -> bool:
+        """Whether ψ must stay inside (−1, 1) (the logarithm of the potential, in ψ or
+        through w = artanh ψ)."""
+        return self.bounded or self.unknown != "psi"
+
     def bounded_dofs(self, disc) -> np.ndarray:
         """Owned entries of u that Newton must keep inside (−1, 1)."""
         if not self.bounded:

@@ -211,6 +211,11 @@ class EntropyFormulation(Formulation):
     def log10_gap(self, u0: np.ndarray) -> np.ndarray:
         return log10_gap_of_w(u0)
 
+    def log_gaps(self, u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ln(1 ∓ tanh w) = ln 2 − ln(1 + e^{±2w}), from w (no rounding to ln 0)."""
+        w = np.asarray(u0, dtype=float)
+        return math.log(2.0) - np.logaddexp(0.0, 2 * w), math.log(2.0) - np.logaddexp(0.0, -2 * w)
+
     # ------------------------------------------------------------ the equations
     def mobility(self, w):
         """1 − ψ² = sech² w (its cell mean for 1D P1)."""

@@ -19,7 +19,14 @@ form's tanh w − tanh wₙ — keeps its cancellation-free difference) and (ψ_
 
   (a − b = 1: the coefficients of ψ, ψₙ, ψₙ₋₁ sum to zero, so v = 1 conserves ∫ψ
   exactly as backward Euler does).  Zero-stable for ω < 1 + √2; the controller grows a
-  step by at most 2.  It carries history — the unknown at tₙ₋₁ and Δtₙ₋₁ — which the
+  step by at most 2.  Where the flux is small, a step lands near the extrapolation
+  ψ* = ψₙ + (b/a)(ψₙ − ψₙ₋₁), which BDF2 — unlike backward Euler, whose ψ* is ψₙ —
+  can push past ±1 where ψ saturates fast; with a bounded ψ (the artanh and entropy
+  forms) the step then has no admissible solution (in w: a single node thrown to
+  w ≈ 60 … 80 and Newton failing at any Δt, measured at R = 64).  A step whose ψ*
+  closes more than :data:`BDF2_HEADROOM` of the distance of ψₙ to ±1 at some node is
+  taken as a backward Euler step instead (``guard``; counted in ``fallbacks``).
+  It carries history — the unknown at tₙ₋₁ and Δtₙ₋₁ — which the
   checkpoint carries too (:meth:`BDF2.state`, the field ``<unknown>_nm1``).
 
 The interface the time loop uses (:class:`~fem_drum.timestepping.Simulation`):
@@ -77,6 +84,11 @@ class OneStep:
         """Whether the next step is the scheme's own (not its one-step start)."""
         return True
 
+    @property
+    def step_order(self) -> int:
+        """The order of the step last prepared."""
+        return self.order
+
     def state(self) -> dict:
         return {}
 
@@ -115,6 +127,23 @@ class Theta(OneStep):
 
 # the largest step ratio ω for which variable-step BDF2 is zero-stable is 1 + √2
 BDF2_OMEGA_MAX = 1.0 + np.sqrt(2.0)
+# the share of the distance from ψₙ to ±1 that BDF2's extrapolation ψ* may close at a
+# node (1 − |ψ*| ≥ (1 − BDF2_HEADROOM)(1 − |ψₙ|) on the side it approaches); beyond it
+# the step is backward Euler's.  For w growing by δ a step towards saturation (ω = 1,
+# b/a = ω²/(1 + 2ω) = 1/3) it allows δ ≤ ½ ln 2.5 ≈ 0.46 at the saturated nodes.
+BDF2_HEADROOM = 0.5
+
+
+def extrapolation_admissible(gaps_n, gaps_nm1, c: float) -> bool:
+    """Whether ψ* = ψₙ + c(ψₙ − ψₙ₋₁) keeps its headroom to ±1 at every node, from the
+    gaps ``(ln(1 − ψ), ln(1 + ψ))`` at tₙ and tₙ₋₁ (arrays; logs, so that the test
+    holds where 1 − |ψ| is far below rounding, e.g. from w): on either side
+    (1 + c) gₙ − c gₙ₋₁ ≥ (1 − BDF2_HEADROOM) gₙ, i.e.
+    ln(c + BDF2_HEADROOM) + ln gₙ ≥ ln c + ln gₙ₋₁."""
+    if c <= 0:
+        return True
+    lead, lag = np.log(c + BDF2_HEADROOM), np.log(c)
+    return all(bool(np.all(lead + n >= lag + m)) for n, m in zip(gaps_n, gaps_nm1))
 
 
 class BDF2:
@@ -134,6 +163,11 @@ class BDF2:
         self.a = self.b = None
         self.dt_prev: float | None = None  # Δtₙ₋₁; None: the next step is the start
         self._saved = None
+        # guard(c) -> bool: whether the extrapolation with b/a = c is admissible on all
+        # ranks (None: ψ is unbounded, no guard); set by the time loop
+        self.guard = None
+        self.step_order = 1  # the order of the step last prepared (1: backward Euler)
+        self.fallbacks = 0  # accepted steps taken as backward Euler by the guard
 
     @property
     def energy_law(self) -> bool:
@@ -173,19 +207,24 @@ class BDF2:
                     f"{BDF2_OMEGA_MAX:.3f})"
                 )
             a, b = self.coefficients(omega)
+            if self.guard is not None and not self.guard(b / a):
+                a, b = 1.0, 0.0  # backward Euler: its ψ* is ψₙ
         else:
             a, b = 1.0, 0.0
+        self.step_order = 1 if b == 0.0 else 2
         self.a.value, self.b.value = a, b
 
     def accepted(self, unknown_n: np.ndarray, dt: float) -> None:
         """A step of ``dt`` from tₙ was accepted: ``unknown_n`` (all local entries of
         the unknown at tₙ) becomes tₙ₋₁'s."""
-        self._saved = (self.u_nm1.x.array.copy(), self.dt_prev)
+        self._saved = (self.u_nm1.x.array.copy(), self.dt_prev, self.fallbacks)
+        if self.started() and self.step_order == 1:
+            self.fallbacks += 1
         self.u_nm1.x.array[:] = unknown_n
         self.dt_prev = float(dt)
 
     def undo(self) -> None:
-        values, self.dt_prev = self._saved
+        values, self.dt_prev, self.fallbacks = self._saved
         self.u_nm1.x.array[:] = values
         self._saved = None
 
@@ -198,7 +237,7 @@ class BDF2:
     def state(self) -> dict:
         """The scheme's part of a checkpoint (the unknown at tₙ₋₁ is the field
         :meth:`history_field`)."""
-        return {"scheme": self.name, "dt_prev": self.dt_prev}
+        return {"scheme": self.name, "dt_prev": self.dt_prev, "fallbacks": self.fallbacks}
 
     def history_field(self, unknown: str):
         """The unknown at tₙ₋₁, named ``<unknown>_nm1`` for the checkpoint."""
@@ -208,6 +247,7 @@ class BDF2:
     def restore(self, state: dict, history=None) -> None:
         dt_prev = state.get("dt_prev")
         self.dt_prev = None if dt_prev is None else float(dt_prev)
+        self.fallbacks = int(state.get("fallbacks", 0))
         self._saved = None
         if history is not None:
             self.u_nm1.x.array[:] = history.x.array

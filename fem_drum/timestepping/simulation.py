@@ -48,7 +48,7 @@ from fem_drum.scene.formulation import choose_formulation
 from fem_drum.solver import MPCAssembler, NewtonSolver, PlainAssembler, RowScaling
 from fem_drum.solver.linear import PetscOptionError
 from fem_drum.timestepping.controller import ControllerSettings, StepController
-from fem_drum.timestepping.schemes import make_scheme
+from fem_drum.timestepping.schemes import extrapolation_admissible, make_scheme
 
 log = get_logger("simulation")
 
@@ -152,6 +152,8 @@ class Simulation:
         self.mu_n = fem.Function(disc.mu_space, name="mu_n")
         self.dt = fem.Constant(self.mesh, float(scene.time.dt))
         self.scheme.bind(disc.psi_space, self.mesh)  # a scheme with history: its slots
+        if self.scheme.history and form.confined:  # BDF2's extrapolation must keep |ψ| < 1
+            self.scheme.guard = self._extrapolation_admissible
         self.forms = self.formulation.forms(disc, self.psi_n, self.mu_n, self.dt, self.scheme)
         self._F = fem.form(self.forms.residual)
         self._J = fem.form(self.forms.jacobian)
@@ -496,6 +498,16 @@ class Simulation:
         self.t += dt
         return True, result.iterations, result.reason
 
+    def _extrapolation_admissible(self, c: float) -> bool:
+        """BDF2's guard: whether ψ* = ψₙ + c(ψₙ − ψₙ₋₁) keeps its headroom to ±1 at
+        every owned node, on all ranks."""
+        owned = self.disc.psi_owned_V
+        gaps = (
+            self.formulation.log_gaps(f.x.array[owned]) for f in (self.psi_n, self.scheme.u_nm1)
+        )
+        ok = extrapolation_admissible(*gaps, c)
+        return bool(self.comm.allreduce(ok, op=MPI.LAND))
+
     def _global(self, *forms) -> np.ndarray:
         """The scalar forms, assembled and summed over the ranks in one reduction."""
         local = np.array([fem.assemble_scalar(f) for f in forms], dtype=np.float64)
@@ -591,7 +603,7 @@ class Simulation:
                         else:
                             self._scheme_energy_rose(rise, step)
                 if ok and ctl.adaptive:
-                    ratio = ctl.error_ratio(self._increment(previous), step)
+                    ratio = ctl.error_ratio(self._increment(previous), step, self.scheme.step_order)
                     if ctl.reject(ratio, step):
                         self._undo(previous_t=self.t - step)
                         ok, reason = False, f"local error {ctl.last_err:.2g} above tolerance"
