@@ -41,6 +41,8 @@ def final_profile(scene, comm, t_end=1.0):
     sim.advance(t_end)
     _, psi = sim.profile()
     history = sim.history()
+    # a smooth problem far from ±1: BDF2's guard never takes a step as backward Euler
+    assert getattr(sim.scheme, "fallbacks", 0) == 0
     sim.close()
     return psi, history
 

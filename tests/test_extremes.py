@@ -239,9 +239,8 @@ STRONG_ENERGY_TOL = 0.0
 
 def strong_params():
     for case in strong.CASES:
-        # R64 is measured, not asserted (docs/stability.md): it needs backward Euler
-        # (BDF2, the presets' scheme, fails early in its transient), takes about 40 min
-        # a start, and on its mesh F rose in 24 steps (by ≤ 1.1e-5 of its decrease),
+        # R64 is measured, not asserted (docs/stability.md): it takes about 40 min a
+        # start, and on its mesh F rose in 24 steps (by ≤ 1.1e-5 of its decrease),
         # beyond the zero tolerance the other cases meet
         if case.name == "R64":
             continue
@@ -307,3 +306,69 @@ def test_saturating_run_under_auto_exits_0_and_writes_w(tmp_path):
     assert "formulation entropy (auto:" in proc.stdout + proc.stderr
     times, _, fields = read_fields(out)
     assert list(fields) == ["psi", "mu", "w"] and times[-1] == 5.0
+
+
+# the coverage cases whose transient from ψ₀ = 0 ends with one S-rich domain at
+# t = 2·10⁴ (docs/stability.md, the coverage table): there it is the steady state
+SINGLE_DOMAIN_AT_2E4 = ("a0.2", "a0.5", "a1.0", "b0.5")
+
+
+def _case_scene(case, start: str, t_end: float = strong.T_END) -> str:
+    """The TOML a user would write for a coverage case (strong.scene's settings)."""
+    noise = "amplitude = 0.05\nseed = 1\nnoise_dx = 0.1\n"
+    if start == "zero":
+        noise = "amplitude = 0.0\n"
+    return (
+        f"[domain]\nR = {case.R}\nh = {case.h}\n[model]\na = {case.a}\nb = {case.b}\n"
+        f"[initial]\nmean = 0.0\n{noise}"
+        f"[time]\ndt = 0.01\nt_end = {t_end}\nadaptive = true\n"
+    )
+
+
+def _cli(*args):
+    import subprocess
+
+    return subprocess.run(
+        [sys.executable, "-m", "fem_drum", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+
+
+@pytest.mark.extreme
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [c for c in strong.CASES if c.name != "R64"], ids=lambda c: c.name)
+def test_cli_runs_and_solves_each_coverage_case(case, tmp_path):
+    """Issue 15's acceptance through the command line, for each 1D coverage case (R64:
+    measured by hand, docs/stability.md): `fem-drum run` exits 0 from ψ₀ = 0 and from
+    noise to t = 2·10⁴ and writes ψ, μ and w (ψ = tanh w); `fem-drum stability` exits 0
+    and writes the steady state with w_s in profile.csv (ψ_s = tanh w_s).  Where the
+    transient ends in one domain, it has landed on that steady state within the step
+    controller's absolute tolerance (time.tol = 1e-3)."""
+    from fem_drum.runfolder import read_fields
+
+    ends = {}
+    for start in strong.STARTS:
+        scene = tmp_path / f"{start}.toml"
+        scene.write_text(_case_scene(case, start))
+        proc = _cli("run", scene, "-o", tmp_path / start)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        times, points, fields = read_fields(tmp_path / start)
+        assert list(fields) == ["psi", "mu", "w"] and times[-1] == strong.T_END
+        psi, w = fields["psi"][-1], fields["w"][-1]
+        assert np.all(np.isfinite(w)) and np.allclose(psi, np.tanh(w), rtol=0, atol=1e-15)
+        ends[start] = points[:, 0], w
+    proc = _cli("stability", tmp_path / "zero.toml", "-o", tmp_path / "stab")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    prof = np.genfromtxt(tmp_path / "stab" / "profile.csv", delimiter=",", names=True)
+    assert "w_s" in prof.dtype.names and np.all(np.isfinite(prof["w_s"]))
+    assert np.allclose(prof["psi_s"], np.tanh(prof["w_s"]), rtol=0, atol=1e-15)
+    x, w = ends["zero"]
+    order = np.argsort(x)
+    x, w = x[order], w[order]
+    psi_end = np.tanh(w)
+    if case.name in SINGLE_DOMAIN_AT_2E4:
+        assert strong.domains(psi_end) == 1
+        gap = np.max(np.abs(psi_end - np.interp(x, prof["x"], prof["psi_s"])))
+        assert gap <= 1e-3, gap
