@@ -195,13 +195,24 @@ def test_saturating_drive_converges_under_refinement(comm, outcomes):
     assert abs(coarse.closest - fine.closest) <= 0.04 * fine.closest
 
 
+def _cli(*args):
+    """`fem-drum ARGS…` in a subprocess, from the repository (CompletedProcess)."""
+    import subprocess
+
+    return subprocess.run(
+        [sys.executable, "-m", "fem_drum", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+
+
 @pytest.mark.extreme
 def test_saturating_run_stops_with_the_reason_and_keeps_its_state(tmp_path):
     """`fem-drum run` on the a = 0.5 case in the ψ form (set explicitly: "auto" takes
     the entropy form here): exit 1, the reason on the console, and the last good state
     (inside (−1, 1), before the failure time) in the checkpoint."""
     import json
-    import subprocess
 
     scene = tmp_path / "s.toml"
     scene.write_text(
@@ -210,12 +221,7 @@ def test_saturating_run_stops_with_the_reason_and_keeps_its_state(tmp_path):
         "[time]\ndt = 0.01\nt_end = 5.0\nadaptive = true\n"
     )
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
-        capture_output=True,
-        text=True,
-        cwd=Path(__file__).resolve().parents[1],
-    )
+    proc = _cli("run", scene, "-o", out)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "reached ±1 to double precision" in proc.stdout
     state = json.loads((out / "checkpoint.bp" / "state.json").read_text())
@@ -286,8 +292,6 @@ def test_saturating_run_under_auto_exits_0_and_writes_w(tmp_path):
     """The scene of test_saturating_run_stops_with_the_reason_and_keeps_its_state
     without a formulation (the default "auto"): `fem-drum run` exits 0, says it chose
     the entropy form and why, and writes ψ, μ and w."""
-    import subprocess
-
     from fem_drum.runfolder import read_fields
 
     scene = tmp_path / "s.toml"
@@ -296,12 +300,7 @@ def test_saturating_run_under_auto_exits_0_and_writes_w(tmp_path):
         "[time]\ndt = 0.01\nt_end = 5.0\nadaptive = true\n"
     )
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "fem_drum", "run", str(scene), "-o", str(out)],
-        capture_output=True,
-        text=True,
-        cwd=Path(__file__).resolve().parents[1],
-    )
+    proc = _cli("run", scene, "-o", out)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "formulation entropy (auto:" in proc.stdout + proc.stderr
     times, _, fields = read_fields(out)
@@ -322,17 +321,6 @@ def _case_scene(case, start: str, t_end: float = strong.T_END) -> str:
         f"[domain]\nR = {case.R}\nh = {case.h}\n[model]\na = {case.a}\nb = {case.b}\n"
         f"[initial]\nmean = 0.0\n{noise}"
         f"[time]\ndt = 0.01\nt_end = {t_end}\nadaptive = true\n"
-    )
-
-
-def _cli(*args):
-    import subprocess
-
-    return subprocess.run(
-        [sys.executable, "-m", "fem_drum", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=Path(__file__).resolve().parents[1],
     )
 
 
