@@ -191,7 +191,7 @@ def test_guard_refuses_an_extrapolation_past_the_bound():
 def test_guard_threshold_in_w(w):
     """For a node moving towards saturation by δ in w (g = 1 − |ψ| ≈ 2e^{−2|w|}), the
     extrapolation keeps the headroom iff (c + H) gₙ ≥ c gₙ₋₁, i.e.
-    δ ≤ ½ ln((c + H)/c) (ω = 1: ½ ln 2.5): the entropy form's logarithmic gaps decide
+    δ ≤ ½ ln((c + H)/c) (H = 1, ω = 1: ½ ln 4): the entropy form's logarithmic gaps decide
     it on either side of that δ at |w| = 150, where 1 − |ψ| ≈ 1e-130 rounds to 0 in ψ
     (the exact ratio e^{2δ} of the gaps holds there to 1e-13; at |w| = 5 the term
     e^{−2|w|} of g moves the threshold by 5e-5)."""
@@ -200,7 +200,7 @@ def test_guard_threshold_in_w(w):
     _, entropy = _formulations()
     c = 1 / 3
     threshold = 0.5 * np.log((c + BDF2_HEADROOM) / c)
-    assert threshold == pytest.approx(0.5 * np.log(2.5))
+    assert threshold == pytest.approx(0.5 * np.log(4.0))
     sign = np.sign(w)
     for delta, ok in ((threshold - 1e-3, True), (threshold + 1e-3, False)):
         old, new = np.array([w - sign * delta]), np.array([w])

@@ -35,9 +35,7 @@ estimated (and do not grow).  The next step follows a PI controller (Gustafsson)
 rejection or a slow Newton solve), a step rejected for its error is retried with
 0.9 r^(−1/3) of its size (between 0.1 and 0.5 of it), and no step is more than twice
 the last one (BDF2 is zero-stable for ω < 1 + √2); a step that would leave a sliver
-before the target is split into two equal ones.  A step the BDF2 scheme takes as
-backward Euler (its guard against extrapolating past ψ = ±1) is judged by backward
-Euler's estimate above.
+before the target is split into two equal ones.
 """
 
 from __future__ import annotations
@@ -166,14 +164,10 @@ class StepController:
             step *= 0.5
         return None if step < self.settings.dt_min else step
 
-    def error_ratio(self, increment: np.ndarray, step: float, order: int | None = None) -> float:
+    def error_ratio(self, increment: np.ndarray, step: float) -> float:
         """The step's local error estimate relative to the tolerance (sets
-        :attr:`last_err` and :attr:`last_ratio`).  ``order``: that of the step taken,
-        if not the scheme's (1: a backward Euler step of BDF2 — its start, or a step its
-        guard took so — is judged by backward Euler's estimate once an increment is
-        known)."""
-        one_step = order == 1 and self.last_increment is not None
-        if self.settings.order == 2 and not one_step:
+        :attr:`last_err` and :attr:`last_ratio`)."""
+        if self.settings.order == 2:
             err = self._bdf2_error(increment, step)
         elif self.last_increment is None:
             err = 0.0

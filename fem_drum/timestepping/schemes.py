@@ -24,8 +24,10 @@ form's tanh w − tanh wₙ — keeps its cancellation-free difference) and (ψ_
   can push past ±1 where ψ saturates fast; with a bounded ψ (the artanh and entropy
   forms) the step then has no admissible solution (in w: a single node thrown to
   w ≈ 60 … 80 and Newton failing at any Δt, measured at R = 64).  A step whose ψ*
-  closes more than :data:`BDF2_HEADROOM` of the distance of ψₙ to ±1 at some node is
-  taken as a backward Euler step instead (``guard``; counted in ``fallbacks``).
+  leaves (−1, 1) at some node is taken as a backward Euler step instead (``guard``;
+  counted in ``fallbacks``), judged by the same BDF2 error estimate (docs/performance.md,
+  "Presets": judging it by backward Euler's, or taking it as backward Euler already
+  when ψ* closes half the distance to ±1, multiplied the steps of strongly driven runs).
   It carries history — the unknown at tₙ₋₁ and Δtₙ₋₁ — which the
   checkpoint carries too (:meth:`BDF2.state`, the field ``<unknown>_nm1``).
 
@@ -84,11 +86,6 @@ class OneStep:
         """Whether the next step is the scheme's own (not its one-step start)."""
         return True
 
-    @property
-    def step_order(self) -> int:
-        """The order of the step last prepared."""
-        return self.order
-
     def state(self) -> dict:
         return {}
 
@@ -128,10 +125,11 @@ class Theta(OneStep):
 # the largest step ratio ω for which variable-step BDF2 is zero-stable is 1 + √2
 BDF2_OMEGA_MAX = 1.0 + np.sqrt(2.0)
 # the share of the distance from ψₙ to ±1 that BDF2's extrapolation ψ* may close at a
-# node (1 − |ψ*| ≥ (1 − BDF2_HEADROOM)(1 − |ψₙ|) on the side it approaches); beyond it
-# the step is backward Euler's.  For w growing by δ a step towards saturation (ω = 1,
-# b/a = ω²/(1 + 2ω) = 1/3) it allows δ ≤ ½ ln 2.5 ≈ 0.46 at the saturated nodes.
-BDF2_HEADROOM = 0.5
+# node, 1 − |ψ*| ≥ (1 − BDF2_HEADROOM)(1 − |ψₙ|) on the side it approaches: 1, ψ* must
+# stay inside (−1, 1) (measured: 0.5 and 0.9 take more steps).  For w growing by δ a
+# step towards saturation (ω = 1, b/a = ω²/(1 + 2ω) = 1/3) it allows
+# δ < ½ ln((b/a + BDF2_HEADROOM)/(b/a)) = ½ ln 4 ≈ 0.69 at the saturated nodes.
+BDF2_HEADROOM = 1.0
 
 
 def extrapolation_admissible(gaps_n, gaps_nm1, c: float) -> bool:

@@ -603,7 +603,7 @@ class Simulation:
                         else:
                             self._scheme_energy_rose(rise, step)
                 if ok and ctl.adaptive:
-                    ratio = ctl.error_ratio(self._increment(previous), step, self.scheme.step_order)
+                    ratio = ctl.error_ratio(self._increment(previous), step)
                     if ctl.reject(ratio, step):
                         self._undo(previous_t=self.t - step)
                         ok, reason = False, f"local error {ctl.last_err:.2g} above tolerance"
