@@ -316,6 +316,8 @@ def figures(rows, lines, out: Path):
     fig.tight_layout()
     fig.savefig(out / "phase_diagram_aR.png", dpi=120)
     plt.close(fig)
+    if not lines:  # no λ* lines computed or stored: leave any wavelength figure alone
+        return
     fig, ax = plt.subplots(figsize=(5.6, 4.2))
     for label, line in lines.items():
         Rs = np.array([p["R"] for p in line])
@@ -405,7 +407,8 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     write_columns(out / "wavelength.csv", wl_cols, comm)
     if args.merge:
         write_columns(data / "phase_aR.csv", cols, comm)
-        write_columns(data / "wavelength.csv", wl_cols, comm)
+        if wl:  # none computed nor stored: no empty table in its place
+            write_columns(data / "wavelength.csv", wl_cols, comm)
     if comm.rank == 0:
         keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
         keys += ["wavelength", "sigma_star", "mu", "w_centre", "max_jump_w", "seconds"]
@@ -447,7 +450,8 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         figures(rows, lines, out)
         if args.figures:
             shutil.copy(out / "phase_diagram_aR.png", REPO / "docs/figures/phase_diagram_aR.png")
-            shutil.copy(out / "wavelength_R.png", REPO / "docs/figures/wavelength_R.png")
+            if lines:
+                shutil.copy(out / "wavelength_R.png", REPO / "docs/figures/wavelength_R.png")
         print(text)
         print(regime_grid(rows))
         print(wtext)
