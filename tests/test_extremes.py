@@ -360,3 +360,39 @@ def test_cli_runs_and_solves_each_coverage_case(case, tmp_path):
         assert strong.domains(psi_end) == 1
         gap = np.max(np.abs(psi_end - np.interp(x, prof["x"], prof["psi_s"])))
         assert gap <= 1e-3, gap
+
+
+@pytest.mark.extreme
+@pytest.mark.slow
+def test_bdf2_guard_carries_r64_past_its_failure(comm):
+    """R = 64 (a = 0.03, h = 0.025, ψ₀ = 0) under the default preset (BDF2), stepping
+    towards t = 0.03: without the guard Newton fails at t ≈ 0.0087 at every Δt (BDF2's
+    extrapolation passes ψ = ±1 at a saturating node, docs/performance.md, "Presets");
+    with it the run passes t = 0.009 (where it is stopped: the spinodal stage that
+    follows takes thousands of steps), some of its steps taken as backward Euler, ∫ψ
+    conserved."""
+    from fem_drum.timestepping import StepFailure
+
+    class Passed(Exception):
+        pass
+
+    def stop_after(sim, record):
+        if sim.t > 0.009:
+            raise Passed
+
+    for guarded in (False, True):
+        sc = strong.scene(strong.BY_NAME["R64"], "zero", t_end=0.03, accuracy="default")
+        assert sc.time.scheme == "bdf2"
+        sim = Simulation(sc, comm)
+        if not guarded:
+            sim.scheme.guard = None
+            with pytest.raises(StepFailure):
+                sim.advance(0.03, callback=stop_after)
+            assert 0.008 < sim.t < 0.009
+        else:
+            with pytest.raises(Passed):
+                sim.advance(0.03, callback=stop_after)
+            mass = sim.history()["mass"]
+            assert sim.scheme.fallbacks > 0
+            assert np.max(np.abs(mass - mass[0])) <= STRONG_MASS_TOL
+        sim.close()
