@@ -304,7 +304,9 @@ def main(argv=None):
     p.add_argument("--figure", default=None, help="the coarsening figure (PNG path)")
     p.add_argument("--out", default="out/strong")
     p.add_argument(
-        "--scheme", default=None, help="time.scheme (default: the accuracy preset's, BDF2)"
+        "--scheme",
+        default=None,
+        help="time.scheme (default: Time's, backward Euler; the cases set no accuracy preset)",
     )
     p.add_argument(
         "--progress", type=int, default=0, help="print t, Δt and wall every N accepted steps"
