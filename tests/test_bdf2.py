@@ -190,16 +190,16 @@ def test_guard_refuses_an_extrapolation_past_the_bound():
 @pytest.mark.parametrize("w", [5.0, 150.0, -150.0])
 def test_guard_threshold_in_w(w):
     """For a node moving towards saturation by δ in w (g = 1 − |ψ| ≈ 2e^{−2|w|}), the
-    extrapolation keeps the headroom iff (c + H) gₙ ≥ c gₙ₋₁, i.e.
-    δ ≤ ½ ln((c + H)/c) (H = 1, ω = 1: ½ ln 4): the entropy form's logarithmic gaps decide
+    extrapolation stays inside iff (1 + c) gₙ ≥ c gₙ₋₁, i.e.
+    δ ≤ ½ ln((1 + c)/c) (ω = 1: ½ ln 4): the entropy form's logarithmic gaps decide
     it on either side of that δ at |w| = 150, where 1 − |ψ| ≈ 1e-130 rounds to 0 in ψ
     (the exact ratio e^{2δ} of the gaps holds there to 1e-13; at |w| = 5 the term
     e^{−2|w|} of g moves the threshold by 5e-5)."""
-    from fem_drum.timestepping.schemes import BDF2_HEADROOM, extrapolation_admissible
+    from fem_drum.timestepping.schemes import extrapolation_admissible
 
     _, entropy = _formulations()
     c = 1 / 3
-    threshold = 0.5 * np.log((c + BDF2_HEADROOM) / c)
+    threshold = 0.5 * np.log((1 + c) / c)
     assert threshold == pytest.approx(0.5 * np.log(4.0))
     sign = np.sign(w)
     for delta, ok in ((threshold - 1e-3, True), (threshold + 1e-3, False)):

@@ -124,23 +124,19 @@ class Theta(OneStep):
 
 # the largest step ratio ω for which variable-step BDF2 is zero-stable is 1 + √2
 BDF2_OMEGA_MAX = 1.0 + np.sqrt(2.0)
-# the share of the distance from ψₙ to ±1 that BDF2's extrapolation ψ* may close at a
-# node, 1 − |ψ*| ≥ (1 − BDF2_HEADROOM)(1 − |ψₙ|) on the side it approaches: 1, ψ* must
-# stay inside (−1, 1) (measured: 0.5 and 0.9 take more steps).  For w growing by δ a
-# step towards saturation (ω = 1, b/a = ω²/(1 + 2ω) = 1/3) it allows
-# δ < ½ ln((b/a + BDF2_HEADROOM)/(b/a)) = ½ ln 4 ≈ 0.69 at the saturated nodes.
-BDF2_HEADROOM = 1.0
 
 
 def extrapolation_admissible(gaps_n, gaps_nm1, c: float) -> bool:
-    """Whether ψ* = ψₙ + c(ψₙ − ψₙ₋₁) keeps its headroom to ±1 at every node, from the
-    gaps ``(ln(1 − ψ), ln(1 + ψ))`` at tₙ and tₙ₋₁ (arrays; logs, so that the test
-    holds where 1 − |ψ| is far below rounding, e.g. from w): on either side
-    (1 + c) gₙ − c gₙ₋₁ ≥ (1 − BDF2_HEADROOM) gₙ, i.e.
-    ln(c + BDF2_HEADROOM) + ln gₙ ≥ ln c + ln gₙ₋₁."""
+    """Whether ψ* = ψₙ + c(ψₙ − ψₙ₋₁) stays inside [−1, 1] at every node, from the gaps
+    ``(ln(1 − ψ), ln(1 + ψ))`` at tₙ and tₙ₋₁ (arrays; logs, so that the test holds
+    where 1 − |ψ| is far below rounding, e.g. from w): on either side
+    1 ∓ ψ* = (1 + c) gₙ − c gₙ₋₁ ≥ 0, i.e. ln(1 + c) + ln gₙ ≥ ln c + ln gₙ₋₁.  For w
+    growing by δ a step towards saturation (ω = 1, c = b/a = 1/3) that allows
+    δ ≤ ½ ln((1 + c)/c) = ½ ln 4 ≈ 0.69 at the saturated nodes.  (Measured: demanding
+    more room, ψ* closing at most 0.5 or 0.9 of the distance to ±1, takes more steps.)"""
     if c <= 0:
         return True
-    lead, lag = np.log(c + BDF2_HEADROOM), np.log(c)
+    lead, lag = np.log(c + 1.0), np.log(c)
     return all(bool(np.all(lead + n >= lag + m)) for n, m in zip(gaps_n, gaps_nm1))
 
 
@@ -164,7 +160,6 @@ class BDF2:
         # guard(c) -> bool: whether the extrapolation with b/a = c is admissible on all
         # ranks (None: ψ is unbounded, no guard); set by the time loop
         self.guard = None
-        self.step_order = 1  # the order of the step last prepared (1: backward Euler)
         self.fallbacks = 0  # accepted steps taken as backward Euler by the guard
 
     @property
@@ -209,14 +204,13 @@ class BDF2:
                 a, b = 1.0, 0.0  # backward Euler: its ψ* is ψₙ
         else:
             a, b = 1.0, 0.0
-        self.step_order = 1 if b == 0.0 else 2
         self.a.value, self.b.value = a, b
 
     def accepted(self, unknown_n: np.ndarray, dt: float) -> None:
         """A step of ``dt`` from tₙ was accepted: ``unknown_n`` (all local entries of
         the unknown at tₙ) becomes tₙ₋₁'s."""
         self._saved = (self.u_nm1.x.array.copy(), self.dt_prev, self.fallbacks)
-        if self.started() and self.step_order == 1:
+        if self.started() and float(self.b.value) == 0.0:  # the guard's backward Euler
             self.fallbacks += 1
         self.u_nm1.x.array[:] = unknown_n
         self.dt_prev = float(dt)

@@ -499,8 +499,8 @@ class Simulation:
         return True, result.iterations, result.reason
 
     def _extrapolation_admissible(self, c: float) -> bool:
-        """BDF2's guard: whether ψ* = ψₙ + c(ψₙ − ψₙ₋₁) keeps its headroom to ±1 at
-        every owned node, on all ranks."""
+        """BDF2's guard: whether ψ* = ψₙ + c(ψₙ − ψₙ₋₁) stays inside [−1, 1] at every
+        owned node, on all ranks."""
         owned = self.disc.psi_owned_V
         gaps = (
             self.formulation.log_gaps(f.x.array[owned]) for f in (self.psi_n, self.scheme.u_nm1)
