@@ -55,14 +55,19 @@ def base_scene(R: float, a: float, h: float) -> Scene:
 
 def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None):
     """One resolved point per (R, a), a ascending per R, each starting from its
-    neighbour's state (the first from ``guess``, (x, w), if given).  ``h0``: the first
-    mesh (default :func:`start_mesh`).  Where neither Newton from the guess nor the
-    walk in a finds the state, the walk is tried again on h/2, h/4, … while the mesh
-    has at most ``max_cells`` cells (R = 64, a = 0.3: found on h = 0.003125, not on
-    0.0125)."""
+    neighbour's state (the first R's first from ``guess``, (x, w), if given; each further
+    R's from scratch).  ``h0``: the first mesh (default :func:`start_mesh`).  Where
+    neither Newton from the guess nor the walk in a finds the state, the walk (or,
+    with nothing to walk from, Newton with continuation) is tried again on h/2, h/4, …
+    while the mesh has at most ``max_cells`` cells (R = 64, a = 0.3: found on
+    h = 0.003125, not on 0.0125)."""
     rows = []
-    for R in R_values:
-        a_prev = None
+    for i, R in enumerate(R_values):
+        guess, a_prev = (guess if i == 0 else None), None
+
+        def finer(h, R=R):  # the next mesh to try, None beyond max_cells
+            return h / 2 if 2 * round(2 * R / h) <= max_cells else None
+
         for a in a_values:
             start = time.perf_counter()
             h_start = h0 or start_mesh(R, a)
@@ -84,20 +89,16 @@ def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None)
                 r = point(guess, h_start)
             except SteadyStateError as exc:
                 log.info(f"R = {R:g}, a = {a:g}: {exc}; walking a up from the last state")
-                r, h, outcome = None, h_start, "no steady state found"
-                while r is None:
+                r, outcome = None, "no steady state found"
+                can_walk = a_prev is not None and guess is not None
+                # without a state to walk from, h_start was just tried
+                h = h_start if can_walk else finer(h_start)
+                while r is None and h is not None:
                     try:
-                        if a_prev is not None and guess is not None:
-                            r = point(walk(R, a_prev, a, h, guess, comm), h)
-                        elif h == h_start:
-                            raise exc  # nothing to walk from, and tried on this mesh
-                        else:
-                            r = point(None, h)
+                        r = point(walk(R, a_prev, a, h, guess, comm) if can_walk else None, h)
                     except SteadyStateError as exc2:
                         log.info(f"R = {R:g}, a = {a:g}, h = {h:g}: {exc2}")
-                        if 2 * round(2 * R / h) > max_cells:
-                            break
-                        h /= 2
+                        h = finer(h)
                     except EigenSolveError as exc2:
                         log.info(f"R = {R:g}, a = {a:g}: {exc2}")
                         outcome = SPECTRUM_FAILED
@@ -349,7 +350,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--data", default=str(REPO / "docs/data"), help="stored tables")
     parser.add_argument("--h0", type=float, default=None, help="the first mesh of --cells")
     parser.add_argument(
-        "--guess", default=None, help="CSV (x, w columns) of a state to start --cells from"
+        "--guess", default=None, help="CSV (x, w) of a state to start the first --cells R from"
     )
     parser.add_argument(
         "--computed",
@@ -377,8 +378,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         if args.guess:
             xw = np.loadtxt(args.guess, delimiter=",", ndmin=2)
             guess = (xw[:, 0], xw[:, 1])
-        for R, a_list in parse_cells(args.cells).items():
+        for R, a_list in parse_cells(args.cells).items():  # the guess: the first R's
             rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points, args.h0, guess)
+            guess = None
     else:
         rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
     # the computed rows first, before anything that could fail
