@@ -312,18 +312,6 @@ def test_saturating_run_under_auto_exits_0_and_writes_w(tmp_path):
 SINGLE_DOMAIN_AT_2E4 = ("a0.2", "a0.5", "a1.0", "b0.5")
 
 
-def _case_scene(case, start: str, t_end: float = strong.T_END) -> str:
-    """The TOML a user would write for a coverage case (strong.scene's settings)."""
-    noise = "amplitude = 0.05\nseed = 1\nnoise_dx = 0.1\n"
-    if start == "zero":
-        noise = "amplitude = 0.0\n"
-    return (
-        f"[domain]\nR = {case.R}\nh = {case.h}\n[model]\na = {case.a}\nb = {case.b}\n"
-        f"[initial]\nmean = 0.0\n{noise}"
-        f"[time]\ndt = 0.01\nt_end = {t_end}\nadaptive = true\n"
-    )
-
-
 @pytest.mark.extreme
 @pytest.mark.slow
 @pytest.mark.parametrize("case", [c for c in strong.CASES if c.name != "R64"], ids=lambda c: c.name)
@@ -339,7 +327,7 @@ def test_cli_runs_and_solves_each_coverage_case(case, tmp_path):
     ends = {}
     for start in strong.STARTS:
         scene = tmp_path / f"{start}.toml"
-        scene.write_text(_case_scene(case, start))
+        scene.write_text(strong.scene(case, start).to_toml())  # the benchmark's scene
         proc = _cli("run", scene, "-o", tmp_path / start)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         times, points, fields = read_fields(tmp_path / start)
