@@ -37,7 +37,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +82,29 @@ def scene(case: Case, start: str, t_end: float = T_END, h: float | None = None, 
         initial=Initial(mean=0.0, amplitude=amplitude, seed=1, noise_dx=0.1),
         time=Time(**{"dt": 0.01, "t_end": t_end, "adaptive": True, **time_kw}),
     )
+
+
+def steady_energy(case: Case, h: float | None = None, comm=MPI.COMM_WORLD) -> float:
+    """F of the case's steady state on the mesh h (default: the case's), as the time
+    stepper evaluates it: the scene started at its radial steady state
+    (``initial.start = "radial_steady"``, no noise)."""
+    sc = replace(
+        scene(case, "zero", h=h),
+        initial=Initial(start="radial_steady", mean=0.0, amplitude=0.0),
+    )
+    sim = Simulation(sc, comm)
+    try:
+        return float(sim.energy())
+    finally:
+        sim.close()
+
+
+def energy_resolution(case: Case, comm=MPI.COMM_WORLD) -> float:
+    """What the case's mesh resolves of the free energy: |F_s(h) − F_s(h/2)| for its
+    steady state F_s (second order in h, so this is ¾ of F_s(h)'s own error).  A rise
+    of F in one step smaller than this is within the spatial error of F, which is all
+    the entropy form's discrete energy law promises."""
+    return abs(steady_energy(case, case.h, comm) - steady_energy(case, case.h / 2, comm))
 
 
 def domains(values: np.ndarray, level: float = 0.5) -> int:

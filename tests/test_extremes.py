@@ -237,19 +237,18 @@ import strong_segregation as strong  # noqa: E402
 STRONG_MASS_TOL = 1e-12
 # the entropy form's discrete energy law holds only up to the spatial discretisation
 # error (rises measured on under-resolved meshes, e.g. R = 32 at h = 0.1: 4e-6); on the
-# meshes of strong.CASES no accepted step raised F beyond Newton's resolution
-# |Ω|(1 + max|μ|)·stol (docs/stability.md, "Strong segregation: coverage"): the share of
-# the total decrease such a rise may have
+# meshes of strong.CASES that resolve the interfaces no accepted step raised F beyond
+# Newton's resolution |Ω|(1 + max|μ|)·stol (docs/stability.md, "Strong segregation:
+# coverage"): the share of the total decrease such a rise may have
 STRONG_ENERGY_TOL = 0.0
+# R = 64's mesh (h = 0.025) does not resolve the jumps of w ≈ 300 across its
+# interfaces: there a step may raise F by what the mesh resolves of F,
+# strong.energy_resolution = |F_s(h) − F_s(h/2)| of the steady state
+UNDER_RESOLVED = ("R64",)
 
 
 def strong_params():
     for case in strong.CASES:
-        # R64 is measured, not asserted (docs/stability.md): it takes about 40 min a
-        # start, and on its mesh F rose in 24 steps (by ≤ 1.1e-5 of its decrease),
-        # beyond the zero tolerance the other cases meet
-        if case.name == "R64":
-            continue
         for start in strong.STARTS:
             yield pytest.param(
                 case,
@@ -259,21 +258,38 @@ def strong_params():
             )
 
 
-def check_strong(res, t_end):
+def check_strong(res, t_end, rise_tol=None):
+    """``rise_tol``: the largest rise of F one step may have (absolute); None: the
+    resolved meshes' STRONG_ENERGY_TOL (relative to the total decrease)."""
     assert res.status == "ran", res.status
     assert res.t == t_end and res.finite
     assert res.mass_drift <= STRONG_MASS_TOL, res.mass_drift
     assert res.energy_end < res.energy_start
-    assert res.max_rise_rel <= STRONG_ENERGY_TOL, (res.energy_rises, res.max_rise_rel)
+    if rise_tol is None:
+        assert res.max_rise_rel <= STRONG_ENERGY_TOL, (res.energy_rises, res.max_rise_rel)
+    else:
+        largest = res.max_rise_rel * (res.energy_start - res.energy_end)
+        assert largest <= rise_tol, (res.energy_rises, largest, rise_tol)
+
+
+_resolution = {}
+
+
+def energy_resolution(case, comm):
+    """strong.energy_resolution, computed once per case and session."""
+    if case.name not in _resolution:
+        _resolution[case.name] = strong.energy_resolution(case, comm)
+    return _resolution[case.name]
 
 
 @pytest.mark.parametrize("case, start", list(strong_params()))
 def test_strong_segregation_runs_to_2e4(case, start, comm):
     """Each coverage case, from ψ₀ = 0 and from noise, on its mesh: to t = 2·10⁴
     without refusal, ∫ψ conserved, F non-increasing within the discretisation
-    tolerance, no NaN."""
+    tolerance, no NaN.  R64 takes about 40 min a start on one core."""
+    rise_tol = energy_resolution(case, comm) if case.name in UNDER_RESOLVED else None
     res, _, _ = strong.run(case, start, strong.T_END, comm=comm)
-    check_strong(res, strong.T_END)
+    check_strong(res, strong.T_END, rise_tol)
     assert res.formulation == "entropy" or case.name == "a0.2"
 
 
