@@ -175,6 +175,137 @@ def test_jacobian_matches_central_differences_of_the_residual(comm):
     sim.close()
 
 
+@pytest.mark.parametrize("diagonal", ["right", "left", "crossed"])
+def test_edge_means_split_the_p1_stiffness(comm, diagonal):
+    """P1 triangles: the flux with each edge's exact mean of sech² w is the P1
+    stiffness form split into edges — for constant w = c it is sech² c ∫ ∇a·∇b, and
+    the gradient ∇ψ is ∇I_h(tanh w) — to rounding (every integrand is constant on a
+    cell, so the quadrature is exact)."""
+    from dolfinx import mesh as dmesh
+
+    msh = dmesh.create_rectangle(
+        comm, [[-1.0, 0.0], [1.0, 1.5]], [7, 4], diagonal=getattr(dmesh.DiagonalType, diagonal)
+    )
+    V = fem.functionspace(msh, ("Lagrange", 1))
+    dx = ufl.Measure("dx", msh, metadata={"quadrature_degree": 4})
+    form = entropy.EntropyFormulation(None)
+
+    def P1(f):
+        g = fem.Function(V)
+        g.interpolate(f)
+        return g
+
+    def integral(expr):
+        return comm.allreduce(fem.assemble_scalar(fem.form(expr * dx)), op=MPI.SUM)
+
+    a = P1(lambda x: np.sin(3 * x[0]) + x[1] ** 2)
+    b = P1(lambda x: np.cos(x[0] * x[1]))
+    assert form.exact_mean(a) == "edge"
+    stiffness = integral(ufl.inner(ufl.grad(a), ufl.grad(b)))
+    for c in (0.0, 3.0, -25.0):
+        w = P1(lambda x, c=c: c + 0 * x[0])
+        got = integral(form.flux(w, a, b))
+        assert got == pytest.approx(
+            stiffness * 4 * math.exp(-2 * abs(c)) / (1 + math.exp(-2 * abs(c))) ** 2, rel=1e-13
+        )
+    # ∇ψ of a w with |w| ≤ 15 (where the nodal tanh differences have not cancelled)
+    w = P1(lambda x: 12.0 * np.sin(2 * x[0]) - 3.0 * x[1])
+    t = fem.Function(V)
+    t.x.array[:] = np.tanh(w.x.array)
+    got = integral(ufl.inner(form.gradient_psi(w), ufl.grad(b)))
+    ref = integral(ufl.inner(ufl.grad(t), ufl.grad(b)))
+    scale = integral(abs(ufl.grad(t)[0] * ufl.grad(b)[0]) + abs(ufl.grad(t)[1] * ufl.grad(b)[1]))
+    assert abs(got - ref) < 1e-13 * scale
+
+
+def test_edge_means_reduce_to_the_cell_means_of_1d(comm):
+    """A y-independent saturated state (|w| up to 300, jumps of 60 across a cell) on
+    the default right-diagonal triangles: the flux ∫ sech² w |∇μ|² and the gradient
+    energy ½∫|∇ψ|² are L times those of the 1D exact cell mean (the diagonal edges
+    have ω = ½ cot 90° = 0 and the y-edges no difference), to rounding."""
+    from dolfinx import mesh as dmesh
+
+    R_, L, n = 2.0, 0.75, 16
+
+    def w_of(x):
+        return 300.0 * np.tanh(3.0 * x[0]) + 10 * np.sin(4 * x[0])
+
+    def mu_of(x):
+        return np.cos(2.0 * x[0])
+
+    values = []
+    for msh in (
+        dmesh.create_interval(comm, n, [-R_, R_]),
+        dmesh.create_rectangle(comm, [[-R_, 0.0], [R_, L]], [n, 3]),
+    ):
+        V = fem.functionspace(msh, ("Lagrange", 1))
+        w, mu = fem.Function(V), fem.Function(V)
+        w.interpolate(w_of)
+        mu.interpolate(mu_of)
+        form = entropy.EntropyFormulation(None)
+        dx = ufl.Measure("dx", msh, metadata={"quadrature_degree": 4})
+        grad_psi = form.gradient_psi(w)
+        exprs = (form.flux(w, mu, mu), 0.5 * ufl.inner(grad_psi, grad_psi))
+        values.append(
+            [comm.allreduce(fem.assemble_scalar(fem.form(e * dx)), op=MPI.SUM) for e in exprs]
+        )
+    (flux1, grad1), (flux2, grad2) = values
+    assert flux1 > 0 and grad1 > 0
+    assert flux2 == pytest.approx(L * flux1, rel=1e-12)
+    assert grad2 == pytest.approx(L * grad1, rel=1e-12)
+
+
+@pytest.mark.mpi
+def test_2d_jacobian_matches_central_differences_of_the_residual(comm):
+    """The 2D Jacobian (edge means, periodic constraint) against central differences of
+    the residual, at a saturated state varying along y (|w| up to 40), rows scaled as
+    Newton scales them; the bound as in the 1D test (slaves follow their masters)."""
+    sc = Scene(
+        domain=Domain(R=2.0, L=1.0, h=0.1),
+        model=Model(a=0.03, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+        time=Time(dt=0.01, t_end=1.0),
+    )
+    sim = Simulation(sc, comm)
+    set_w(
+        sim, lambda x: 40.0 * np.tanh(2.0 * x[0]) + 3 * np.sin(5 * x[0]) * np.cos(2 * np.pi * x[1])
+    )
+    sim.disc.mpc.backsubstitution(sim.u)
+    sim.psi_n.x.array[:] = sim.u.x.array[sim.disc.psi_map]
+    sim.psi_n.x.array[:] -= np.sign(sim.psi_n.x.array) * 0.5
+    sim.dt.value = 0.05
+    asm = sim.solver.assembler
+    d = sim.solver.row_scale().getArray().copy()
+    A = asm.jacobian()
+    u0 = sim.u.x.array.copy()
+    rng = np.random.default_rng(1)
+    n_owned = sim.W.dofmap.index_map.size_local * sim.W.dofmap.index_map_bs
+    slaves = sim.disc.mpc.slaves
+    slaves = slaves[slaves < n_owned]
+    for _ in range(3):
+        direction = asm.du.duplicate()
+        arr = rng.uniform(-1, 1, n_owned)
+        arr[slaves] = 0.0
+        direction.setArray(arr)
+        Jv = A.createVecLeft()
+        A.mult(direction, Jv)
+        eps = 1e-5
+        values = []
+        for s in (1, -1):
+            sim.u.x.array[:] = u0
+            sim.u.x.petsc_vec.axpy(s * eps, direction)
+            sim.u.x.scatter_forward()
+            sim.disc.mpc.backsubstitution(sim.u)
+            values.append(asm.residual().getArray().copy())
+        fd = (values[0] - values[1]) / (2 * eps)
+        jv = Jv.getArray()
+        scale = comm.allreduce(float(np.max(np.abs(d * jv))), op=MPI.MAX)
+        err = comm.allreduce(float(np.max(np.abs(d * (jv - fd)))), op=MPI.MAX)
+        assert err < 1e-7 * scale, (err, scale)
+        sim.u.x.array[:] = u0
+    sim.close()
+
+
 # ------------------------------------------------------ conservation and energy
 @pytest.mark.mpi
 def test_mass_energy_from_noise(comm):

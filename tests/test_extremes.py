@@ -400,3 +400,32 @@ def test_bdf2_guard_carries_r64_past_its_failure(comm):
             assert sim.scheme.fallbacks > 0
             assert np.max(np.abs(mass - mass[0])) <= STRONG_MASS_TOL
         sim.close()
+
+
+@pytest.mark.extreme
+@pytest.mark.mpi
+def test_r32_strip_from_the_radial_state_does_not_crawl(comm):
+    """Issue 15's R = 32 2D start, on a strip (1280 × 4 triangles, h_x = 0.05, h_y = 1):
+    from the radial steady state plus smooth noise 0.05 in w, backward Euler, to
+    t = 100.  With the mobility at the Gauss points single saturated nodes swung by
+    hundreds in w and the step fell to 1e-9 by t ≈ 0.1 (docs/stability.md, "The
+    R = 32 start"); with the edge means no step may fall below dt_min = 1e-6 (a crawl
+    of 1e8 steps to t = 100) and ∫ψ is conserved."""
+    from fem_drum.scene import Domain, Initial, Model, Scene, Time
+
+    sc = Scene(
+        domain=Domain(R=32.0, L=4.0, nx=1280, ny=4),
+        model=Model(a=0.03, b=0.9, formulation="entropy"),
+        initial=Initial(
+            start="radial_steady", amplitude=0.05, seed=1, noise="smooth", noise_dx=1.0
+        ),
+        time=Time(dt=0.01, t_end=100.0, adaptive=True, dt_min=1e-6),
+    )
+    sim = Simulation(sc, comm)
+    sim.advance(100.0)
+    hist = sim.history()
+    assert sim.t == 100.0
+    assert np.max(np.abs(hist["mass"] - hist["mass"][0])) <= STRONG_MASS_TOL  # ∫ψ/|Ω|
+    _, w = sim.gather("w")
+    assert np.all(np.isfinite(w)) and np.abs(w).max() < 60  # the core's |w| ≈ 36
+    sim.close()

@@ -103,10 +103,13 @@ def test_2d_saturated_start_is_representable(comm):
 @pytest.mark.mpi
 def test_2d_entropy_start_is_steady_on_the_2d_mesh(comm):
     """R = 16, a = 0.03 (entropy form, 1 − ψ_s(0) ≈ 1e-9), 64 × 4 cells: the 1D steady
-    state is not steady on triangles (its mobility is the exact cell mean of sech² w,
-    theirs Gauss points; here it differs from the strip's state by ≈ 0.04 in w), so the
-    start is relaxed on a strip of the same cells: without noise it then stays where it
-    is, to Newton's tolerance (stol 1e-10 on the increments of w, per step to t = 1).
+    state is not steady on triangles (the flux and ∇ψ carry the same exact means of
+    sech² w, but the source terms' Gauss rules on triangles are not the interval's,
+    and the steady solve integrates its constraint ∫ψ by the exact cell mean; here it
+    differs from the strip's state by 1.2e-3 in w, 8.4e-3 with the mobility at the
+    Gauss points), so the start is relaxed on a strip of the same cells: without
+    noise it then stays where it is, to Newton's tolerance (stol 1e-10 on the
+    increments of w, per step to t = 1).
     """
     sc = scene(R=16.0, L=4.0, h=0.5)
     sim = Simulation(sc, comm)
@@ -115,7 +118,8 @@ def test_2d_entropy_start_is_steady_on_the_2d_mesh(comm):
     ref = SteadySolver(sc, MPI.COMM_SELF, "w")
     xs, ws = ref.gather(ref.steady_state().unknown)
     ref.destroy()
-    assert np.max(np.abs(w0 - np.interp(x[:, 0], xs, ws))) > 1e-3  # why the strip
+    # why the strip: far beyond Newton's resolution
+    assert np.max(np.abs(w0 - np.interp(x[:, 0], xs, ws))) > 1e4 * 1e-10
     sim.advance(1.0)
     _, w1 = sim.gather("w")
     steps = len(sim.records) - 1

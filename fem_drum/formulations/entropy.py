@@ -19,7 +19,15 @@ on the same mixed P_k × P_k space as the ψ forms.  How each piece is evaluated
   small arguments): Gauss points miss the peak of sech² w where w changes by ≫ 1
   across a cell.  Since ∇μ, ∇v, ∇w, ∇z are constant on P1 cells, the flux and the
   gradient term are then integrated exactly (∫ sech² w ∇w·∇z = ∫ ∇I_h(tanh w)·∇z).
-  Elsewhere (P2, 2D) sech² w at the Gauss points.
+- P1 triangles: the same means along the edges.  The P1 stiffness form is a sum over
+  the cell's edges, ∫ ∇μ·∇v = Σ_e ω_e (μ_i − μ_j)(v_i − v_j) (ω_e = ½ cot of the
+  opposite angle), and each edge carries the exact mean of sech² w along it
+  (:func:`edge_flux`); ∇ψ is ∇I_h(tanh w), its differences tanh w_k − tanh w₀ as the
+  edge means times w_k − w₀ (:func:`edge_gradient_tanh`).  With Gauss points, a
+  y-edge between two saturated nodes took the mobility of the cell's third vertex,
+  larger by a factor e^{2Δw}: on anisotropic meshes single saturated nodes swung by
+  hundreds in w and the step fell to 1e-9 (R = 32, docs/stability.md).  In 1D this is
+  the cell mean exactly.  Elsewhere (P2, quadrilaterals) sech² w at the Gauss points.
 - ∫ψ = ∫ tanh w with the residual's quadrature rule: v = 1 sums the conservation rows
   to (that quadrature of tanh w − tanh wₙ)/Δt, so this ∫ψ is conserved to Newton's
   tolerance — not better, ∫ tanh w being nonlinear in w (chord Newton: a defect of
@@ -98,15 +106,11 @@ def tanh_difference(w, w_n):
     return ufl.sinh(w - w_n) * sech(w) * sech(w_n)
 
 
-def cell_mean_sech2(w, midpoints):
-    """The exact mean of sech² w over each interval cell for P1 w (UFL, 1D);
-    ``midpoints``: the cells' midpoints (a DG0 function)."""
-    domain = ufl.domain.extract_unique_domain(w)
-    half = 0.5 * ufl.Jacobian(domain)[0, 0]  # (x₁ − x₀)/2 of the cell
-    x = ufl.SpatialCoordinate(domain)[0]
-    grad = w.dx(0)
-    wm = w + (midpoints - x) * grad  # w at the cell's midpoint
-    d = half * grad  # (w₁ − w₀)/2
+def mean_sech2(w0, w1):
+    """The exact mean of sech² over [w₀, w₁], (tanh w₁ − tanh w₀)/(w₁ − w₀) =
+    sinhc(w₁ − w₀) sech w₀ sech w₁, finite and without cancellation for every w₀, w₁
+    (UFL): the mean of the mobility along a P1 edge or interval cell."""
+    wm, d = 0.5 * (w0 + w1), 0.5 * (w1 - w0)
     # |w₁ − w₀| ≥ SINH_OVERFLOW: sinh overflows (inf · 0 = nan); the plain difference
     # quotient has no cancellation there (one of tanh w₀, tanh w₁ is ±1 to rounding and
     # the other either the opposite — the quotient 2/|Δ| — or the same: the true mean
@@ -118,6 +122,81 @@ def cell_mean_sech2(w, midpoints):
     # (|w₁ − w₀| ≥ 700, measured) although the branch is discarded
     d_safe = ufl.conditional(small, d, 0.0)
     return ufl.conditional(small, sinhc(2 * d_safe) * sech(wm - d) * sech(wm + d), plain)
+
+
+def cell_mean_sech2(w, midpoints):
+    """The exact mean of sech² w over each interval cell for P1 w (UFL, 1D);
+    ``midpoints``: the cells' midpoints (a DG0 function)."""
+    domain = ufl.domain.extract_unique_domain(w)
+    half = 0.5 * ufl.Jacobian(domain)[0, 0]  # (x₁ − x₀)/2 of the cell
+    x = ufl.SpatialCoordinate(domain)[0]
+    grad = w.dx(0)
+    wm = w + (midpoints - x) * grad  # w at the cell's midpoint
+    d = half * grad  # (w₁ − w₀)/2
+    return mean_sech2(wm - d, wm + d)
+
+
+def cell_vertices(msh):
+    """The vertices of each triangle as three DG0 vector functions (FFCx 0.9 has no
+    CellVertices in integrals), on owned and ghost cells alike."""
+    from dolfinx import fem
+
+    gdim = msh.geometry.dim
+    V = fem.functionspace(msh, ("DG", 0, (gdim,)))
+    dofs = V.dofmap.list[:, 0]
+    nodes = msh.geometry.dofmap  # (cells, 3) for affine triangles
+    out = []
+    for k in range(3):
+        f = fem.Function(V, name=f"cell_vertex_{k}")
+        f.x.array.reshape(-1, gdim)[dofs] = msh.geometry.x[nodes[:, k], :gdim]
+        out.append(f)
+    return out
+
+
+def _cross(p, q):
+    return p[0] * q[1] - p[1] * q[0]
+
+
+def edge_values(w, vertices):
+    """w at the three vertices of the cell, w₀ and the differences w_k − w₀ (k = 1, 2)
+    from ∇w (exact for P1, no cancellation), the cell's 2|T| (signed) and the
+    barycentric gradients ∇λ₁, ∇λ₂ (UFL, triangles)."""
+    x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(w))
+    X0, X1, X2 = vertices
+    grad = ufl.grad(w)
+    w0 = w + ufl.dot(grad, X0 - x)
+    e1, e2 = X1 - X0, X2 - X0
+    det = _cross(e1, e2)
+    glam1 = ufl.as_vector((e2[1], -e2[0])) / det
+    glam2 = ufl.as_vector((-e1[1], e1[0])) / det
+    return w0, (ufl.dot(grad, e1), ufl.dot(grad, e2)), det, (glam1, glam2)
+
+
+def edge_gradient_tanh(w, vertices):
+    """∇I_h(tanh w) on P1 triangles: Σ_{k=1,2} (tanh w_k − tanh w₀) ∇λ_k, each
+    difference as the edge mean of sech² times w_k − w₀ (no cancellation where tanh
+    rounds to ±1): the 2D form of ∫ sech² w ∇w·∇z with the mobility's exact mean."""
+    w0, dw, _, glam = edge_values(w, vertices)
+    return sum(mean_sech2(w0, w0 + d) * d * g for d, g in zip(dw, glam))
+
+
+def edge_flux(w, mu, v, vertices):
+    """Σ over the cell's edges e = (i, j) of ω_e M_e (μ_i − μ_j)(v_i − v_j), divided by
+    |T| (its integral over the cell is the sum): the P1 stiffness form ∫ ∇μ·∇v split
+    into its edges (ω_e = ½ cot of the angle opposite e), each with the exact mean M_e
+    of sech² w along it.  A y-edge between two saturated nodes carries their own
+    mobility, not that of the cell's third vertex (Gauss points mix all three, which
+    let single saturated nodes swing; docs/stability.md)."""
+    X = vertices
+    w0, (d1, d2), det, _ = edge_values(w, vertices)
+    wv = (w0, w0 + d1, w0 + d2)
+    total = 0
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        omega = ufl.dot(X[i] - X[k], X[j] - X[k]) / (2 * abs(det))
+        t = X[i] - X[j]
+        dmu, dv = ufl.dot(ufl.grad(mu), t), ufl.dot(ufl.grad(v), t)
+        total += omega * mean_sech2(wv[i], wv[j]) * dmu * dv
+    return total * 2 / abs(det)
 
 
 def cell_mean_tanh(w, midpoints):
@@ -185,19 +264,40 @@ class EntropyFormulation(Formulation):
 
     def __init__(self, physics, cell_mean: bool | None = None, row_scaling: bool = True):
         super().__init__(physics)
-        # None: the exact cell mean where it applies (1D P1), else Gauss points
+        # None: the exact mean of the mobility where it applies (P1 on intervals: the
+        # cell mean; P1 on triangles: the edge means), else Gauss points
         self.cell_mean = cell_mean
         self.row_scaling = row_scaling  # False only to measure what it is for
         self._midpoints = None
+        self._vertices = None
+
+    def exact_mean(self, w) -> str | None:
+        """Where the mobility is its exact mean: "cell" (P1 intervals), "edge" (P1
+        triangles) or None (Gauss points: P2, quadrilaterals, or ``cell_mean=False``)."""
+        domain = ufl.domain.extract_unique_domain(w)
+        kind = None
+        if _degree(w) == 1:
+            cell = domain.ufl_cell().cellname()
+            kind = {"interval": "cell", "triangle": "edge"}.get(cell)
+        if self.cell_mean is None:
+            return kind
+        if self.cell_mean and kind is None:
+            raise ValueError("the exact mean of sech² w needs P1 on intervals or triangles")
+        return kind if self.cell_mean else None
 
     def _use_cell_mean(self, w) -> bool:
-        domain = ufl.domain.extract_unique_domain(w)
-        exact_possible = domain.topological_dimension() == 1 and _degree(w) == 1
-        if self.cell_mean is None:
-            return exact_possible
-        if self.cell_mean and not exact_possible:
-            raise ValueError("the exact cell mean of sech² w needs P1 on intervals")
-        return self.cell_mean
+        """Whether the 1D exact cell mean applies (the steady solve's constraint)."""
+        return self.exact_mean(w) == "cell"
+
+    def _cell_data(self, w, kind):
+        msh = next(iter(ufl.algorithms.extract_coefficients(w))).function_space.mesh
+        if kind == "cell":
+            if self._midpoints is None or self._midpoints.function_space.mesh is not msh:
+                self._midpoints = cell_midpoints(msh)
+            return self._midpoints
+        if self._vertices is None or self._vertices[0].function_space.mesh is not msh:
+            self._vertices = cell_vertices(msh)
+        return self._vertices
 
     # --------------------------------------------------------- the unknown and ψ
     def psi_of(self, u0):
@@ -218,13 +318,19 @@ class EntropyFormulation(Formulation):
 
     # ------------------------------------------------------------ the equations
     def mobility(self, w):
-        """1 − ψ² = sech² w (its cell mean for 1D P1)."""
-        if not self._use_cell_mean(w):
+        """1 − ψ² = sech² w (its cell mean for 1D P1; at the Gauss points elsewhere:
+        the flux on triangles uses the edge means, :meth:`flux`)."""
+        if self.exact_mean(w) != "cell":
             return sech2(w)
-        msh = next(iter(ufl.algorithms.extract_coefficients(w))).function_space.mesh
-        if self._midpoints is None or self._midpoints.function_space.mesh is not msh:
-            self._midpoints = cell_midpoints(msh)
-        return cell_mean_sech2(w, self._midpoints)
+        return cell_mean_sech2(w, self._cell_data(w, "cell"))
+
+    def flux(self, w, mu, v):
+        """The flux term sech² w ∇μ·∇v with the mobility as its exact mean: over the
+        cell (1D P1), along each edge (P1 triangles, :func:`edge_flux`), else at the
+        Gauss points."""
+        if self.exact_mean(w) == "edge":
+            return edge_flux(w, mu, v, self._cell_data(w, "edge"))
+        return self.mobility(w) * ufl.inner(ufl.grad(mu), ufl.grad(v))
 
     def psi_cell_mean(self, w):
         """ψ = tanh w as the steady solve integrates it for its constraint ∫ψ: the
@@ -233,10 +339,13 @@ class EntropyFormulation(Formulation):
         stepper's ∫ψ stays the Gauss rule of its residual.)"""
         if not self._use_cell_mean(w):
             return ufl.tanh(w)
-        self.mobility(w)  # the cells' midpoints
-        return cell_mean_tanh(w, self._midpoints)
+        return cell_mean_tanh(w, self._cell_data(w, "cell"))
 
     def gradient_psi(self, u0):
+        """∇ψ = sech² w ∇w: ∇I_h(tanh w) for P1 on intervals and triangles (the exact
+        mean of sech² w times ∇w, edge by edge on triangles), else at the Gauss points."""
+        if self.exact_mean(u0) == "edge":
+            return edge_gradient_tanh(u0, self._cell_data(u0, "edge"))
         return self.mobility(u0) * ufl.grad(u0)
 
     def constitutive(self, w, mu, z, x):
@@ -258,8 +367,7 @@ class EntropyFormulation(Formulation):
         du = ufl.TrialFunction(disc.W)
         dw, _ = ufl.split(du)
         w_flux, mu_flux = scheme.flux_state(w, mu, w_n, mu_n)
-        flux = self.mobility(w_flux) * ufl.inner(ufl.grad(mu_flux), ufl.grad(v))
-        rest = (flux + self.constitutive(w, mu, z, x)) * dx
+        rest = (self.flux(w_flux, mu_flux, v) + self.constitutive(w, mu, z, x)) * dx
         rate, lead = scheme.rate(w, w_n, dt, difference=tanh_difference)
         F = rate * v * dx + rest
         # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring); the
@@ -281,8 +389,7 @@ class EntropyFormulation(Formulation):
         w, mu = ufl.split(u)
         w_dot, _ = ufl.split(udot)
         v, z = ufl.TestFunctions(disc.W)
-        flux = self.mobility(w) * ufl.inner(ufl.grad(mu), ufl.grad(v))
-        F = (sech2(w) * w_dot * v + flux + self.constitutive(w, mu, z, x)) * dx
+        F = (sech2(w) * w_dot * v + self.flux(w, mu, v) + self.constitutive(w, mu, z, x)) * dx
         du = ufl.TrialFunction(disc.W)
         return F, ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
 
