@@ -55,6 +55,9 @@ import numpy as np
 import ufl
 
 from fem_drum.formulations.base import Formulation, MixedForms
+from fem_drum.log import get_logger
+
+log = get_logger("entropy")
 
 # largest change of w per Newton iteration (measured: docs/stability.md)
 W_INCREMENT_CAP = 2.0
@@ -363,35 +366,62 @@ class EntropyFormulation(Formulation):
     def forms(self, disc, w_n, mu_n, dt, scheme) -> MixedForms:
         u, dx, x = disc.u, disc.dx, disc.x
         w, mu = ufl.split(u)
+        if disc.mesh.topology.dim == 2 and self.exact_mean(w) is None:
+            log.warning(
+                "entropy form on %s cells of degree %d: the mobility is taken at the Gauss "
+                "points (the edge means need P1 triangles); saturated drums can crawl "
+                "there (docs/stability.md, 'The R = 32 start')",
+                ufl.domain.extract_unique_domain(w).ufl_cell().cellname(),
+                _degree(w),
+            )
         v, z = ufl.TestFunctions(disc.W)
         du = ufl.TrialFunction(disc.W)
         dw, _ = ufl.split(du)
         w_flux, mu_flux = scheme.flux_state(w, mu, w_n, mu_n)
-        rest = (self.flux(w_flux, mu_flux, v) + self.constitutive(w, mu, z, x)) * dx
+        pointwise, gradients = self._split_terms(disc, w_flux, mu_flux, w, mu, v, z)
         rate, lead = scheme.rate(w, w_n, dt, difference=tanh_difference)
-        F = rate * v * dx + rest
         # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring); the
         # scheme's older differences do not depend on w
         dtanh = sech2(w) * dw if isinstance(lead, float) and lead == 1.0 else lead * sech2(w) * dw
-        J = ufl.derivative(rest, u, du) + dtanh / dt * v * dx
+        F = [rate * v * dx + pointwise] + gradients
+        J = [ufl.derivative(pointwise, u, du) + dtanh / dt * v * dx]
+        J += [ufl.derivative(g, u, du) for g in gradients]
         return MixedForms(
-            residual=F,
-            jacobian=J,
+            residual=F if gradients else F[0],
+            jacobian=J if gradients else J[0],
             energy=self.energy(w, x, dx),
             mass=ufl.tanh(w) * dx,
             dx=dx,
         )
 
+    def _split_terms(self, disc, w_flux, mu_flux, w, mu, v, z):
+        """The flux and constitutive terms as (form, [further forms]).  On P1 triangles
+        the edge terms (flux, ∇ψ·∇z) are constant on each cell: they go into a form of
+        their own with the one-point rule, exact there and six times cheaper than the
+        residual's degree-4 rule (one form may not mix rules in DOLFINx 0.9:
+        :mod:`fem_drum.solver.assembly`)."""
+        dx, x = disc.dx, disc.x
+        local = mu * z - self.mu_source(w, x) * z
+        grads = self.flux(w_flux, mu_flux, v) - ufl.inner(self.gradient_psi(w), ufl.grad(z))
+        if self.exact_mean(w) != "edge":  # the terms in their long-standing order
+            return (self.flux(w_flux, mu_flux, v) + self.constitutive(w, mu, z, x)) * dx, []
+        centroid = ufl.Measure("dx", domain=disc.mesh, metadata={"quadrature_degree": 1})
+        return local * dx, [grads * centroid]
+
     def semi_discrete_forms(self, disc, udot, shift):
         """The DAE in w: ψ̇ = sech² w ẇ in the conservation rows (see the base class);
-        the same flux and constitutive terms as :meth:`forms`, at the current state."""
-        u, dx, x = disc.u, disc.dx, disc.x
+        the same flux and constitutive terms as :meth:`forms`, at the current state
+        (lists of forms on P1 triangles, as there)."""
+        u, dx = disc.u, disc.dx
         w, mu = ufl.split(u)
         w_dot, _ = ufl.split(udot)
         v, z = ufl.TestFunctions(disc.W)
-        F = (sech2(w) * w_dot * v + self.flux(w, mu, v) + self.constitutive(w, mu, z, x)) * dx
+        pointwise, gradients = self._split_terms(disc, w, mu, w, mu, v, z)
         du = ufl.TrialFunction(disc.W)
-        return F, ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
+        F = [sech2(w) * w_dot * v * dx + pointwise] + gradients
+        J = [ufl.derivative(F[0], u, du) + shift * ufl.derivative(F[0], udot, du)]
+        J += [ufl.derivative(g, u, du) for g in gradients]  # no ẇ in them
+        return (F, J) if gradients else (F[0], J[0])
 
     def mass_correction_forms(self, disc):
         """∫ tanh w and ∫ sech² w: w ← w + (Mₙ − M)/∫ sech² w after a converged step."""

@@ -1,5 +1,10 @@
 """Assembly of the Newton system J δ = F with DOLFINx, or with dolfinx_mpc where the
-axis is periodic.  An assembler owns J, F and δ and applies the update u ← u − α δ."""
+axis is periodic.  An assembler owns J, F and δ and applies the update u ← u − α δ.
+
+F and J may each be a list of forms, summed after assembly: one form per quadrature
+rule.  (DOLFINx/FFCx 0.9 assemble a bilinear form whose integrals carry different
+quadrature degrees wrongly — measured: entries off by 1e295 — while the sum of the
+separately assembled forms is right.)"""
 
 from __future__ import annotations
 
@@ -8,26 +13,32 @@ from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
 
+def _forms(form) -> list:
+    return list(form) if isinstance(form, (list, tuple)) else [form]
+
+
 class PlainAssembler:
     """Assembles F and J with DOLFINx (no constraints)."""
 
-    def __init__(self, residual: fem.Form, jacobian: fem.Form, u: fem.Function):
-        self.F_form, self.J_form, self.u = residual, jacobian, u
-        self.A = fpetsc.create_matrix(jacobian)
-        self.b = fpetsc.create_vector(residual)
+    def __init__(self, residual, jacobian, u: fem.Function):
+        self.F_forms, self.J_forms, self.u = _forms(residual), _forms(jacobian), u
+        self.A = fpetsc.create_matrix(self.J_forms[0])
+        self.b = fpetsc.create_vector(self.F_forms[0])
         W = u.function_space
         self.du = la.create_petsc_vector(W.dofmap.index_map, W.dofmap.index_map_bs)
 
     def residual(self) -> PETSc.Vec:
         with self.b.localForm() as local:
             local.set(0.0)
-        fpetsc.assemble_vector(self.b, self.F_form)
+        for form in self.F_forms:  # DOLFINx adds into b
+            fpetsc.assemble_vector(self.b, form)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         return self.b
 
     def jacobian(self) -> PETSc.Mat:
         self.A.zeroEntries()
-        fpetsc.assemble_matrix(self.A, self.J_form)
+        for form in self.J_forms:  # DOLFINx adds into A (the same sparsity: cell forms)
+            fpetsc.assemble_matrix(self.A, form)
         self.A.assemble()
         return self.A
 
@@ -56,26 +67,39 @@ class MPCAssembler(PlainAssembler):
     """Assembles F and J with a dolfinx_mpc MultiPointConstraint (periodic axis).
 
     Slave rows of J are identity and slave entries of F zero, so δ vanishes on slaves;
-    after each update the slaves are back-substituted from their masters.
+    after each update the slaves are back-substituted from their masters.  dolfinx_mpc
+    zeroes its target, so each further form of a list is assembled into a matrix and
+    vector of its own and added (its slave diagonal 0).
     """
 
-    def __init__(self, residual: fem.Form, jacobian: fem.Form, u: fem.Function, mpc):
+    def __init__(self, residual, jacobian, u: fem.Function, mpc):
         import dolfinx_mpc
 
         self._mpc_mod = dolfinx_mpc
-        self.F_form, self.J_form, self.u, self.mpc = residual, jacobian, u, mpc
-        self.A = dolfinx_mpc.assemble_matrix(jacobian, mpc, bcs=[])
+        self.F_forms, self.J_forms, self.u, self.mpc = _forms(residual), _forms(jacobian), u, mpc
+        self.A = dolfinx_mpc.assemble_matrix(self.J_forms[0], mpc, bcs=[])
+        self._A_more = [
+            dolfinx_mpc.assemble_matrix(f, mpc, bcs=[], diagval=0.0) for f in self.J_forms[1:]
+        ]
         V = mpc.function_space
         self.b = la.create_petsc_vector(V.dofmap.index_map, V.dofmap.index_map_bs)
+        self._b_more = [self.b.duplicate() for _ in self.F_forms[1:]]
         self.du = la.create_petsc_vector(V.dofmap.index_map, V.dofmap.index_map_bs)
 
     def residual(self) -> PETSc.Vec:
-        self._mpc_mod.assemble_vector(self.F_form, self.mpc, self.b)
+        self._mpc_mod.assemble_vector(self.F_forms[0], self.mpc, self.b)
+        for form, vec in zip(self.F_forms[1:], self._b_more):
+            self._mpc_mod.assemble_vector(form, self.mpc, vec)
+            with self.b.localForm() as local, vec.localForm() as more:
+                local.axpy(1.0, more)  # ghost entries too, before the reverse update
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         return self.b
 
     def jacobian(self) -> PETSc.Mat:
-        self._mpc_mod.assemble_matrix(self.J_form, self.mpc, bcs=[], A=self.A)
+        self._mpc_mod.assemble_matrix(self.J_forms[0], self.mpc, bcs=[], A=self.A)
+        for form, mat in zip(self.J_forms[1:], self._A_more):
+            self._mpc_mod.assemble_matrix(form, self.mpc, bcs=[], diagval=0.0, A=mat)
+            self.A.axpy(1.0, mat, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         return self.A
 
     def vector(self, form: fem.Form) -> PETSc.Vec:
@@ -87,6 +111,11 @@ class MPCAssembler(PlainAssembler):
     def update(self, alpha: float, adjust=None):
         super().update(alpha, adjust)
         self.mpc.backsubstitution(self.u)
+
+    def destroy(self):
+        super().destroy()
+        for obj in self._A_more + self._b_more:
+            obj.destroy()
 
 
 class RowScaling:
