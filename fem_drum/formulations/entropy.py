@@ -160,27 +160,59 @@ def _cross(p, q):
     return p[0] * q[1] - p[1] * q[0]
 
 
-def edge_values(w, vertices):
-    """w at the three vertices of the cell, w₀ and the differences w_k − w₀ (k = 1, 2)
-    from ∇w (exact for P1, no cancellation), the cell's 2|T| (signed) and the
-    barycentric gradients ∇λ₁, ∇λ₂ (UFL, triangles)."""
-    x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(w))
-    X0, X1, X2 = vertices
-    grad = ufl.grad(w)
-    w0 = w + ufl.dot(grad, X0 - x)
-    e1, e2 = X1 - X0, X2 - X0
-    det = _cross(e1, e2)
-    glam1 = ufl.as_vector((e2[1], -e2[0])) / det
-    glam2 = ufl.as_vector((-e1[1], e1[0])) / det
-    return w0, (ufl.dot(grad, e1), ufl.dot(grad, e2)), det, (glam1, glam2)
+class EdgeMeans:
+    """The exact means of sech² w along the three edges of each P1 triangle (UFL).
+
+    w at the vertices X_k is w + ∇w·(X_k − x) (exact for P1), each edge's difference
+    Δ_ij = w_j − w_i is ∇w·(X_j − X_i) (no cancellation), and the mean is
+    sinhc(Δ_ij) sech w_i sech w_j (the plain quotient (tanh w_j − tanh w_i)/Δ_ij where
+    sinh would overflow, as in :func:`mean_sech2`).  sech and tanh are taken once per
+    vertex, so that the generated kernels share them between the edges."""
+
+    EDGES = ((0, 1, 2), (1, 2, 0), (2, 0, 1))  # (i, j, the opposite vertex k)
+
+    def __init__(self, w, vertices):
+        x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(w))
+        self.X = X = vertices
+        self.grad = grad = ufl.grad(w)
+        w0 = w + ufl.dot(grad, X[0] - x)
+        self.w = (w0, w0 + ufl.dot(grad, X[1] - X[0]), w0 + ufl.dot(grad, X[2] - X[0]))
+        # per vertex: |w_k| and 2/(1 + e^{−2|w_k|}) (sech w_k = that × e^{−|w_k|})
+        self.abs = tuple(abs(wk) for wk in self.w)
+        self.factor = tuple(2 / (1 + ufl.exp(-2 * a)) for a in self.abs)
+        e1, e2 = X[1] - X[0], X[2] - X[0]
+        self.det = _cross(e1, e2)  # 2|T|, signed
+        self.grad_lambda = (
+            ufl.as_vector((e2[1], -e2[0])) / self.det,
+            ufl.as_vector((-e1[1], e1[0])) / self.det,
+        )
+
+    def difference(self, i, j):
+        """w_j − w_i from ∇w."""
+        return ufl.dot(self.grad, self.X[j] - self.X[i])
+
+    def mean(self, i, j):
+        """sinhc(Δ) sech w_i sech w_j with Δ = |w_j − w_i| and S = |w_i| + |w_j| ≥ Δ:
+        sech w_i sech w_j = e^{−S}·4/((1 + e^{−2|w_i|})(1 + e^{−2|w_j|})) and
+        sinh(Δ) e^{−S} = (e^{Δ−S} − e^{−Δ−S})/2, both exponents ≤ 0, so nothing
+        overflows for any w; for Δ < SINHC_TAYLOR, sinhc by its series (the
+        difference of exponentials would cancel)."""
+        d = abs(self.difference(i, j))
+        S = self.abs[i] + self.abs[j]
+        d_safe = ufl.conditional(ufl.lt(d, SINHC_TAYLOR), SINHC_TAYLOR, d)
+        d2 = d * d
+        series = (1 + d2 / 6 + d2 * d2 / 120) * ufl.exp(-S)
+        quotient = (ufl.exp(d_safe - S) - ufl.exp(-d_safe - S)) / (2 * d_safe)
+        core = ufl.conditional(ufl.lt(d, SINHC_TAYLOR), series, quotient)
+        return self.factor[i] * self.factor[j] * core
 
 
 def edge_gradient_tanh(w, vertices):
     """∇I_h(tanh w) on P1 triangles: Σ_{k=1,2} (tanh w_k − tanh w₀) ∇λ_k, each
     difference as the edge mean of sech² times w_k − w₀ (no cancellation where tanh
     rounds to ±1): the 2D form of ∫ sech² w ∇w·∇z with the mobility's exact mean."""
-    w0, dw, _, glam = edge_values(w, vertices)
-    return sum(mean_sech2(w0, w0 + d) * d * g for d, g in zip(dw, glam))
+    e = EdgeMeans(w, vertices)
+    return sum(e.mean(0, k) * e.difference(0, k) * e.grad_lambda[k - 1] for k in (1, 2))
 
 
 def edge_flux(w, mu, v, vertices):
@@ -190,16 +222,15 @@ def edge_flux(w, mu, v, vertices):
     of sech² w along it.  A y-edge between two saturated nodes carries their own
     mobility, not that of the cell's third vertex (Gauss points mix all three, which
     let single saturated nodes swing; docs/stability.md)."""
-    X = vertices
-    w0, (d1, d2), det, _ = edge_values(w, vertices)
-    wv = (w0, w0 + d1, w0 + d2)
+    e = EdgeMeans(w, vertices)
+    X, area2 = e.X, abs(e.det)
     total = 0
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        omega = ufl.dot(X[i] - X[k], X[j] - X[k]) / (2 * abs(det))
+    for i, j, k in EdgeMeans.EDGES:
+        omega = ufl.dot(X[i] - X[k], X[j] - X[k]) / (2 * area2)
         t = X[i] - X[j]
         dmu, dv = ufl.dot(ufl.grad(mu), t), ufl.dot(ufl.grad(v), t)
-        total += omega * mean_sech2(wv[i], wv[j]) * dmu * dv
-    return total * 2 / abs(det)
+        total += omega * e.mean(i, j) * dmu * dv
+    return total * 2 / area2
 
 
 def cell_mean_tanh(w, midpoints):
@@ -357,11 +388,16 @@ class EntropyFormulation(Formulation):
     def mu_source(self, w, x):
         return w - self.physics.drive(tanh(w), x)
 
-    def energy(self, w, x, dx) -> ufl.Form:
+    def energy(self, w, x, dx):
+        """F = ∫ f(ψ) + ½|∇ψ|²; on P1 triangles the gradient part (constant on each
+        cell) is a second form with the one-point rule: a list of forms to be summed."""
         psi = ufl.tanh(w)
         grad_psi = self.gradient_psi(w)
         f = self.physics.potential(psi, x, entropic=w * psi - lncosh(w))
-        return (f + 0.5 * ufl.inner(grad_psi, grad_psi)) * dx
+        gradient = 0.5 * ufl.inner(grad_psi, grad_psi)
+        if self.exact_mean(w) != "edge":
+            return (f + gradient) * dx
+        return [f * dx, gradient * _centroid(dx.ufl_domain())]
 
     def forms(self, disc, w_n, mu_n, dt, scheme) -> MixedForms:
         u, dx, x = disc.u, disc.dx, disc.x
@@ -405,8 +441,7 @@ class EntropyFormulation(Formulation):
         grads = self.flux(w_flux, mu_flux, v) - ufl.inner(self.gradient_psi(w), ufl.grad(z))
         if self.exact_mean(w) != "edge":  # the terms in their long-standing order
             return (self.flux(w_flux, mu_flux, v) + self.constitutive(w, mu, z, x)) * dx, []
-        centroid = ufl.Measure("dx", domain=disc.mesh, metadata={"quadrature_degree": 1})
-        return local * dx, [grads * centroid]
+        return local * dx, [grads * _centroid(disc.mesh)]
 
     def semi_discrete_forms(self, disc, udot, shift):
         """The DAE in w: ψ̇ = sech² w ẇ in the conservation rows (see the base class);
@@ -438,6 +473,11 @@ class EntropyFormulation(Formulation):
         w, _ = ufl.split(disc.u)
         v, _ = ufl.TestFunctions(disc.W)
         return sech2(w) * v * disc.dx, v * disc.dx
+
+
+def _centroid(domain) -> ufl.Measure:
+    """The one-point rule: exact for the terms that are constant on a P1 cell."""
+    return ufl.Measure("dx", domain=domain, metadata={"quadrature_degree": 1})
 
 
 def _degree(w) -> int:

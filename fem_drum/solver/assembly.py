@@ -10,7 +10,10 @@ from __future__ import annotations
 
 from dolfinx import fem, la
 from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
 from petsc4py import PETSc
+
+_MPI_LAND = MPI.LAND
 
 
 def _forms(form) -> list:
@@ -69,7 +72,7 @@ class MPCAssembler(PlainAssembler):
     Slave rows of J are identity and slave entries of F zero, so δ vanishes on slaves;
     after each update the slaves are back-substituted from their masters.  dolfinx_mpc
     zeroes its target, so each further form of a list is assembled into a matrix and
-    vector of its own and added (its slave diagonal 0).
+    vector of its own (its slave diagonal 0) and added.
     """
 
     def __init__(self, residual, jacobian, u: fem.Function, mpc):
@@ -81,6 +84,13 @@ class MPCAssembler(PlainAssembler):
         self._A_more = [
             dolfinx_mpc.assemble_matrix(f, mpc, bcs=[], diagval=0.0) for f in self.J_forms[1:]
         ]
+        # cell forms on the same spaces get the same sparsity from dolfinx_mpc, which
+        # allows PETSc's fast MatAXPY; the nonzero counts are checked on every rank
+        same = all(_nonzeros(m) == _nonzeros(self.A) for m in self._A_more)
+        same = mpc.function_space.mesh.comm.allreduce(same, op=_MPI_LAND)
+        self._structure = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
+        if not same:
+            self._structure = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
         V = mpc.function_space
         self.b = la.create_petsc_vector(V.dofmap.index_map, V.dofmap.index_map_bs)
         self._b_more = [self.b.duplicate() for _ in self.F_forms[1:]]
@@ -99,7 +109,7 @@ class MPCAssembler(PlainAssembler):
         self._mpc_mod.assemble_matrix(self.J_forms[0], self.mpc, bcs=[], A=self.A)
         for form, mat in zip(self.J_forms[1:], self._A_more):
             self._mpc_mod.assemble_matrix(form, self.mpc, bcs=[], diagval=0.0, A=mat)
-            self.A.axpy(1.0, mat, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            self.A.axpy(1.0, mat, structure=self._structure)
         return self.A
 
     def vector(self, form: fem.Form) -> PETSc.Vec:
@@ -116,6 +126,11 @@ class MPCAssembler(PlainAssembler):
         super().destroy()
         for obj in self._A_more + self._b_more:
             obj.destroy()
+
+
+def _nonzeros(A: PETSc.Mat) -> tuple[float, float]:
+    info = A.getInfo(PETSc.Mat.InfoType.LOCAL)
+    return info["nz_allocated"], info["nz_used"]
 
 
 class RowScaling:

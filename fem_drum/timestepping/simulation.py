@@ -436,7 +436,9 @@ class Simulation:
         return self.comm.allreduce(fem.assemble_scalar(self._M), op=MPI.SUM) / self.volume
 
     def energy(self) -> float:
-        return self.comm.allreduce(fem.assemble_scalar(self._E), op=MPI.SUM)
+        # a list where the formulation integrates parts by different rules
+        parts = self._E if isinstance(self._E, list) else [self._E]
+        return self.comm.allreduce(sum(fem.assemble_scalar(e) for e in parts), op=MPI.SUM)
 
     def psi_range(self) -> tuple[float, float]:
         lo, hi = self.disc.psi_range()
