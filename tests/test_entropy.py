@@ -132,6 +132,42 @@ def test_saturated_terms_evaluate_without_overflow_or_cancellation(comm, sign):
     sim.close()
 
 
+def check_jacobian_by_central_differences(sim, comm, eps=1e-5, directions=3):
+    """J·v against (F(u + εv) − F(u − εv))/2ε in random directions v (zero on the
+    slaves of a periodic constraint, which follow their masters), rows scaled as Newton
+    scales them: the bound of test_jacobian_matches_central_differences_of_the_residual."""
+    asm = sim.solver.assembler
+    mpc = sim.disc.mpc
+    d = sim.solver.row_scale().getArray().copy()
+    A = asm.jacobian()
+    u0 = sim.u.x.array.copy()
+    rng = np.random.default_rng(1)
+    n_owned = sim.W.dofmap.index_map.size_local * sim.W.dofmap.index_map_bs
+    slaves = np.asarray(mpc.slaves) if mpc is not None else np.empty(0, dtype=int)
+    slaves = slaves[slaves < n_owned]
+    for _ in range(directions):
+        direction = asm.du.duplicate()
+        arr = rng.uniform(-1, 1, n_owned)
+        arr[slaves] = 0.0
+        direction.setArray(arr)
+        Jv = A.createVecLeft()
+        A.mult(direction, Jv)
+        values = []
+        for s in (1, -1):
+            sim.u.x.array[:] = u0
+            sim.u.x.petsc_vec.axpy(s * eps, direction)
+            sim.u.x.scatter_forward()
+            if mpc is not None:
+                mpc.backsubstitution(sim.u)
+            values.append(asm.residual().getArray().copy())
+        fd = (values[0] - values[1]) / (2 * eps)
+        jv = Jv.getArray()
+        scale = comm.allreduce(float(np.max(np.abs(d * jv))), op=MPI.MAX)
+        err = comm.allreduce(float(np.max(np.abs(d * (jv - fd)))), op=MPI.MAX)
+        assert err < 1e-7 * scale, (err, scale)
+        sim.u.x.array[:] = u0
+
+
 def test_jacobian_matches_central_differences_of_the_residual(comm):
     """J·v against (F(u + εv) − F(u − εv))/2ε at a state with a saturated core
     (|w| up to 43, jumps of 8 across a cell) and |wₙ| half a unit below |w|, rows scaled
@@ -148,30 +184,7 @@ def test_jacobian_matches_central_differences_of_the_residual(comm):
     mu.interpolate(lambda x: np.cos(3 * x[0]))
     sim.disc.set_state(sim.unknown.x.array, mu.x.array)
     sim.dt.value = 0.05
-    asm = sim.solver.assembler
-    d = sim.solver.row_scale().getArray().copy()
-    A = asm.jacobian()
-    u0 = sim.u.x.array.copy()
-    rng = np.random.default_rng(1)
-    n_owned = sim.W.dofmap.index_map.size_local * sim.W.dofmap.index_map_bs
-    for _ in range(3):
-        direction = asm.du.duplicate()
-        direction.setArray(rng.uniform(-1, 1, n_owned))
-        Jv = A.createVecLeft()
-        A.mult(direction, Jv)
-        eps = 1e-5
-        values = []
-        for s in (1, -1):
-            sim.u.x.array[:] = u0
-            sim.u.x.petsc_vec.axpy(s * eps, direction)
-            sim.u.x.scatter_forward()
-            values.append(asm.residual().getArray().copy())
-        fd = (values[0] - values[1]) / (2 * eps)
-        jv = Jv.getArray()
-        scale = comm.allreduce(float(np.max(np.abs(d * jv))), op=MPI.MAX)
-        err = comm.allreduce(float(np.max(np.abs(d * (jv - fd)))), op=MPI.MAX)
-        assert err < 1e-7 * scale, (err, scale)
-        sim.u.x.array[:] = u0
+    check_jacobian_by_central_differences(sim, comm)
     sim.close()
 
 
@@ -274,35 +287,7 @@ def test_2d_jacobian_matches_central_differences_of_the_residual(comm):
     sim.psi_n.x.array[:] = sim.u.x.array[sim.disc.psi_map]
     sim.psi_n.x.array[:] -= np.sign(sim.psi_n.x.array) * 0.5
     sim.dt.value = 0.05
-    asm = sim.solver.assembler
-    d = sim.solver.row_scale().getArray().copy()
-    A = asm.jacobian()
-    u0 = sim.u.x.array.copy()
-    rng = np.random.default_rng(1)
-    n_owned = sim.W.dofmap.index_map.size_local * sim.W.dofmap.index_map_bs
-    slaves = sim.disc.mpc.slaves
-    slaves = slaves[slaves < n_owned]
-    for _ in range(3):
-        direction = asm.du.duplicate()
-        arr = rng.uniform(-1, 1, n_owned)
-        arr[slaves] = 0.0
-        direction.setArray(arr)
-        Jv = A.createVecLeft()
-        A.mult(direction, Jv)
-        eps = 1e-5
-        values = []
-        for s in (1, -1):
-            sim.u.x.array[:] = u0
-            sim.u.x.petsc_vec.axpy(s * eps, direction)
-            sim.u.x.scatter_forward()
-            sim.disc.mpc.backsubstitution(sim.u)
-            values.append(asm.residual().getArray().copy())
-        fd = (values[0] - values[1]) / (2 * eps)
-        jv = Jv.getArray()
-        scale = comm.allreduce(float(np.max(np.abs(d * jv))), op=MPI.MAX)
-        err = comm.allreduce(float(np.max(np.abs(d * (jv - fd)))), op=MPI.MAX)
-        assert err < 1e-7 * scale, (err, scale)
-        sim.u.x.array[:] = u0
+    check_jacobian_by_central_differences(sim, comm)
     sim.close()
 
 
