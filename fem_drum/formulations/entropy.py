@@ -109,11 +109,15 @@ def tanh_difference(w, w_n):
     return ufl.sinh(w - w_n) * sech(w) * sech(w_n)
 
 
-def mean_sech2(w0, w1):
-    """The exact mean of sech² over [w₀, w₁], (tanh w₁ − tanh w₀)/(w₁ − w₀) =
-    sinhc(w₁ − w₀) sech w₀ sech w₁, finite and without cancellation for every w₀, w₁
-    (UFL): the mean of the mobility along a P1 edge or interval cell."""
-    wm, d = 0.5 * (w0 + w1), 0.5 * (w1 - w0)
+def cell_mean_sech2(w, midpoints):
+    """The exact mean of sech² w over each interval cell for P1 w (UFL, 1D);
+    ``midpoints``: the cells' midpoints (a DG0 function)."""
+    domain = ufl.domain.extract_unique_domain(w)
+    half = 0.5 * ufl.Jacobian(domain)[0, 0]  # (x₁ − x₀)/2 of the cell
+    x = ufl.SpatialCoordinate(domain)[0]
+    grad = w.dx(0)
+    wm = w + (midpoints - x) * grad  # w at the cell's midpoint
+    d = half * grad  # (w₁ − w₀)/2
     # |w₁ − w₀| ≥ SINH_OVERFLOW: sinh overflows (inf · 0 = nan); the plain difference
     # quotient has no cancellation there (one of tanh w₀, tanh w₁ is ±1 to rounding and
     # the other either the opposite — the quotient 2/|Δ| — or the same: the true mean
@@ -125,18 +129,6 @@ def mean_sech2(w0, w1):
     # (|w₁ − w₀| ≥ 700, measured) although the branch is discarded
     d_safe = ufl.conditional(small, d, 0.0)
     return ufl.conditional(small, sinhc(2 * d_safe) * sech(wm - d) * sech(wm + d), plain)
-
-
-def cell_mean_sech2(w, midpoints):
-    """The exact mean of sech² w over each interval cell for P1 w (UFL, 1D);
-    ``midpoints``: the cells' midpoints (a DG0 function)."""
-    domain = ufl.domain.extract_unique_domain(w)
-    half = 0.5 * ufl.Jacobian(domain)[0, 0]  # (x₁ − x₀)/2 of the cell
-    x = ufl.SpatialCoordinate(domain)[0]
-    grad = w.dx(0)
-    wm = w + (midpoints - x) * grad  # w at the cell's midpoint
-    d = half * grad  # (w₁ − w₀)/2
-    return mean_sech2(wm - d, wm + d)
 
 
 def cell_vertices(msh):
@@ -165,9 +157,9 @@ class EdgeMeans:
 
     w at the vertices X_k is w + ∇w·(X_k − x) (exact for P1), each edge's difference
     Δ_ij = w_j − w_i is ∇w·(X_j − X_i) (no cancellation), and the mean is
-    sinhc(Δ_ij) sech w_i sech w_j (the plain quotient (tanh w_j − tanh w_i)/Δ_ij where
-    sinh would overflow, as in :func:`mean_sech2`).  sech and tanh are taken once per
-    vertex, so that the generated kernels share them between the edges."""
+    sinhc(Δ_ij) sech w_i sech w_j, in a form that cannot overflow (:meth:`mean`).
+    |w_k| and its factor are taken once per vertex, so that the generated kernels share
+    them between the edges."""
 
     EDGES = ((0, 1, 2), (1, 2, 0), (2, 0, 1))  # (i, j, the opposite vertex k)
 
@@ -414,13 +406,14 @@ class EntropyFormulation(Formulation):
         du = ufl.TrialFunction(disc.W)
         dw, _ = ufl.split(du)
         w_flux, mu_flux = scheme.flux_state(w, mu, w_n, mu_n)
-        pointwise, gradients = self._split_terms(disc, w_flux, mu_flux, w, mu, v, z)
+        pointwise, edges = self._split_terms(w_flux, mu_flux, w, mu, v, z, x)
+        gradients = [] if edges is None else [edges * _centroid(disc.mesh)]
         rate, lead = scheme.rate(w, w_n, dt, difference=tanh_difference)
         # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring); the
         # scheme's older differences do not depend on w
         dtanh = sech2(w) * dw if isinstance(lead, float) and lead == 1.0 else lead * sech2(w) * dw
-        F = [rate * v * dx + pointwise] + gradients
-        J = [ufl.derivative(pointwise, u, du) + dtanh / dt * v * dx]
+        F = [rate * v * dx + pointwise * dx] + gradients
+        J = [ufl.derivative(pointwise * dx, u, du) + dtanh / dt * v * dx]
         J += [ufl.derivative(g, u, du) for g in gradients]
         return MixedForms(
             residual=F if gradients else F[0],
@@ -430,33 +423,34 @@ class EntropyFormulation(Formulation):
             dx=dx,
         )
 
-    def _split_terms(self, disc, w_flux, mu_flux, w, mu, v, z):
-        """The flux and constitutive terms as (form, [further forms]).  On P1 triangles
-        the edge terms (flux, ∇ψ·∇z) are constant on each cell: they go into a form of
-        their own with the one-point rule, exact there and six times cheaper than the
-        residual's degree-4 rule (one form may not mix rules in DOLFINx 0.9:
-        :mod:`fem_drum.solver.assembly`)."""
-        dx, x = disc.dx, disc.x
-        local = mu * z - self.mu_source(w, x) * z
-        grads = self.flux(w_flux, mu_flux, v) - ufl.inner(self.gradient_psi(w), ufl.grad(z))
-        if self.exact_mean(w) != "edge":  # the terms in their long-standing order
-            return (self.flux(w_flux, mu_flux, v) + self.constitutive(w, mu, z, x)) * dx, []
-        return local * dx, [grads * _centroid(disc.mesh)]
+    def _split_terms(self, w_flux, mu_flux, w, mu, v, z, x):
+        """The flux and constitutive integrands as (pointwise, edge terms or None).  On
+        P1 triangles the edge terms (flux, ∇ψ·∇z) are constant on each cell: they go
+        into a form of their own with the one-point rule, exact there and six times
+        cheaper than the residual's degree-4 rule (one form may not mix rules in
+        DOLFINx 0.9: :mod:`fem_drum.solver.assembly`)."""
+        if self.exact_mean(w) != "edge":  # all of them, in their long-standing order
+            return self.flux(w_flux, mu_flux, v) + self.constitutive(w, mu, z, x), None
+        pointwise = mu * z - self.mu_source(w, x) * z
+        edges = self.flux(w_flux, mu_flux, v) - ufl.inner(self.gradient_psi(w), ufl.grad(z))
+        return pointwise, edges
 
     def semi_discrete_forms(self, disc, udot, shift):
         """The DAE in w: ψ̇ = sech² w ẇ in the conservation rows (see the base class);
         the same flux and constitutive terms as :meth:`forms`, at the current state
         (lists of forms on P1 triangles, as there)."""
-        u, dx = disc.u, disc.dx
+        u, dx, x = disc.u, disc.dx, disc.x
         w, mu = ufl.split(u)
         w_dot, _ = ufl.split(udot)
         v, z = ufl.TestFunctions(disc.W)
-        pointwise, gradients = self._split_terms(disc, w, mu, w, mu, v, z)
+        pointwise, edges = self._split_terms(w, mu, w, mu, v, z, x)
         du = ufl.TrialFunction(disc.W)
-        F = [sech2(w) * w_dot * v * dx + pointwise] + gradients
-        J = [ufl.derivative(F[0], u, du) + shift * ufl.derivative(F[0], udot, du)]
-        J += [ufl.derivative(g, u, du) for g in gradients]  # no ẇ in them
-        return (F, J) if gradients else (F[0], J[0])
+        F = (sech2(w) * w_dot * v + pointwise) * dx
+        J = ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
+        if edges is None:
+            return F, J
+        G = edges * _centroid(disc.mesh)  # no ẇ in it
+        return [F, G], [J, ufl.derivative(G, u, du)]
 
     def mass_correction_forms(self, disc):
         """∫ tanh w and ∫ sech² w: w ← w + (Mₙ − M)/∫ sech² w after a converged step."""

@@ -13,8 +13,6 @@ from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-_MPI_LAND = MPI.LAND
-
 
 def _forms(form) -> list:
     return list(form) if isinstance(form, (list, tuple)) else [form]
@@ -87,7 +85,7 @@ class MPCAssembler(PlainAssembler):
         # cell forms on the same spaces get the same sparsity from dolfinx_mpc, which
         # allows PETSc's fast MatAXPY; the nonzero counts are checked on every rank
         same = all(_nonzeros(m) == _nonzeros(self.A) for m in self._A_more)
-        same = mpc.function_space.mesh.comm.allreduce(same, op=_MPI_LAND)
+        same = mpc.function_space.mesh.comm.allreduce(same, op=MPI.LAND)
         self._structure = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
         if not same:
             self._structure = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
