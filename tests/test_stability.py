@@ -308,3 +308,29 @@ def test_papers_necessary_condition_holds_and_is_not_sufficient():
     assert np.any(pd.condition[~unstable] > 0)
     assert np.all(np.isfinite(pd.wavelength[unstable]))
     assert np.all(np.isnan(pd.sigma_star[~unstable]))
+
+
+@pytest.mark.mpi
+def test_the_radial_rate_finds_the_exchange_mode_of_a_saturated_core(comm):
+    """R = 16, a = 0.03: the core (w_s = 10.4) lets the two halves exchange mass only
+    through a mobility of 1e-8, so the exchange mode (antisymmetric, ∫φ = 0) has a rate
+    within LAMBDA_TOL of the mass mode's 0, and SLEPc returns two mixtures of them.  The
+    radial rate is that mode's, about 0 — not the next one, −4.7e-2 at the walls, which
+    is what was reported while only single vectors were tested for ∫φ = 0."""
+    from fem_drum.stability.spectrum import LAMBDA_TOL
+
+    scene = Scene(
+        domain=Domain(R=16.0, h=0.05),
+        model=Model(a=0.03, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+    p = RadialStability(scene, comm)
+    p.steady_state()
+    rate, phi = p._radial_mode()
+    total, size = p._mass_of(phi)
+    assert abs(rate) < LAMBDA_TOL and abs(total) < 1e-6 * size
+    x, values = p.gather(phi)
+    # antisymmetric about the centre, to the eigen solve's accuracy
+    odd = values + np.interp(-x, x, values)
+    assert np.max(np.abs(odd)) < 1e-6 * np.max(np.abs(values))
+    p.destroy()

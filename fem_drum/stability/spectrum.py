@@ -369,21 +369,49 @@ class RadialStability(SteadySolver):
     def radial_rate(self) -> float:
         """The rightmost k = 0 rate of mass-conserving perturbations (∫φ = 0): < 0
         when ψ_s is radially stable.  (The σ = 0 mode that changes the mass, ν = const,
-        is left out.)"""
+        is left out.)  nan if none of the rightmost rates found has one."""
         return self._radial_mode()[0]
 
     def _radial_mode(self):
-        values, funcs = self.rates(0.0, nev=3, vectors=True)
-        best = (float("nan"), None)
-        for s, f in zip(values, funcs):
-            self._probe.x.array[:] = f.x.array
-            total, size = (
-                self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
-                for form in self._probe_forms
-            )
-            if abs(total) < 1e-6 * size and not s <= best[0]:
-                best = (float(s), f)
+        """(rate, φ) of the rightmost mass-conserving k = 0 mode.  A saturated core
+        splits the drum into regions that exchange mass only through mobilities of
+        e^{−2|w_s|}: each region then has a rate 0 to rounding (R = 64, a = 0.03:
+        −5.1e-13 and −6.2e-13; R = 16: 8.9e-15 and −3.4e-10), and the solver returns two
+        mixtures of the mass mode (σ = 0) and the exchange mode, which has ∫φ = 0 like
+        every mode with σ ≠ 0.  For two rates that agree to LAMBDA_TOL the mode is the
+        combination of their vectors with ∫φ = 0, and its rate that of the vector less
+        mixed with the mass mode."""
+        for nev in (3, 6):
+            values, funcs = self.rates(0.0, nev=nev, vectors=True)
+            masses = [self._mass_of(f) for f in funcs]
+            best = (float("nan"), None)
+            for s, f, (total, size) in zip(values, funcs, masses):
+                if abs(total) < 1e-6 * size and not s <= best[0]:
+                    best = (float(s), f)
+            ratio = [abs(total) / size if size > 0 else np.inf for total, size in masses]
+            for i in range(len(values)):
+                for j in range(i + 1, len(values)):
+                    # the exchange mode's rate: the vector less mixed with the mass mode
+                    s = values[i] if ratio[i] <= ratio[j] else values[j]
+                    gap = abs(values[i] - values[j])
+                    if gap > LAMBDA_TOL * max(1.0, abs(s)) or s <= best[0]:
+                        continue
+                    mi, mj = masses[i][0], masses[j][0]
+                    f = fem.Function(self._phi_space)
+                    f.x.array[:] = mj * funcs[i].x.array - mi * funcs[j].x.array
+                    total, size = self._mass_of(f)
+                    if size > 0 and abs(total) < 1e-6 * size:
+                        best = (float(s), f)
+            if not np.isnan(best[0]):
+                return best
         return best
+
+    def _mass_of(self, f):
+        """(∫φ, ∫|φ|) of the ψ part φ of a mode given as a function on the φ space."""
+        self._probe.x.array[:] = f.x.array
+        return tuple(
+            self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM) for form in self._probe_forms
+        )
 
     def stabilise(self, amplitude: float = 0.05, tol: float = 1e-10) -> bool:
         """If ψ_s is radially unstable, follow the dynamics off it: start the time
