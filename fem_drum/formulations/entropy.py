@@ -288,11 +288,20 @@ class EntropyFormulation(Formulation):
     # the adaptive step from growing; 0.1 costs what chord Newton costs in mild cases
     refresh_jacobian = 0.1
 
-    def __init__(self, physics, cell_mean: bool | None = None, row_scaling: bool = True):
+    def __init__(
+        self,
+        physics,
+        cell_mean: bool | None = None,
+        row_scaling: bool = True,
+        lumped: bool | None = None,
+    ):
         super().__init__(physics)
         # None: the exact mean of the mobility where it applies (P1 on intervals: the
         # cell mean; P1 on triangles: the edge means), else Gauss points
         self.cell_mean = cell_mean
+        # None: the terms without derivatives on the vertex rule where the edge means
+        # apply (P1 triangles), else the residual's Gauss rule (see :meth:`lumps`)
+        self.lumped = lumped
         self.row_scaling = row_scaling  # False only to measure what it is for
         self._midpoints = None
         self._vertices = None
@@ -310,6 +319,26 @@ class EntropyFormulation(Formulation):
         if self.cell_mean and kind is None:
             raise ValueError("the exact mean of sech² w needs P1 on intervals or triangles")
         return kind if self.cell_mean else None
+
+    def lumps(self, w) -> bool:
+        """Whether the terms without derivatives — (tanh w − tanh wₙ)/Δt v, μ z and
+        (w − s) z — and ∫ tanh w are integrated by the vertex rule (mass lumping), as
+        on P1 triangles with the edge means unless ``lumped=False``.
+
+        With the consistent mass the μ equation's nodal values are μ − w + s =
+        M⁻¹(K ψ), and M⁻¹ of the stiffness load concentrated at a saturated core's jump
+        of w alternates in sign from node to node (ratio ≈ −0.27 in 1D): at R = 32,
+        h_x = 0.025 the last core node before the jump sits at w = 29.2 between 23.3
+        and 4.4.  Its conservation row, whose consistent-mass time term is dominated by
+        its less saturated neighbours, then asks for ψ beyond 1 there (Newton drives
+        that node's w up without bound) or cycles: the step fell to 4e-7.  Lumped, each
+        node's time term and μ are its own (Barrett, Blowey and Garcke's scheme for
+        degenerate Cahn–Hilliard); measured in docs/stability.md, "The R = 32 start"."""
+        if self.exact_mean(w) != "edge":
+            if self.lumped:
+                raise ValueError("lumped = True needs the edge means (P1 triangles)")
+            return False
+        return self.lumped is None or bool(self.lumped)
 
     def _use_cell_mean(self, w) -> bool:
         """Whether the 1D exact cell mean applies (the steady solve's constraint)."""
@@ -389,7 +418,8 @@ class EntropyFormulation(Formulation):
         gradient = 0.5 * ufl.inner(grad_psi, grad_psi)
         if self.exact_mean(w) != "edge":
             return (f + gradient) * dx
-        return [f * dx, gradient * _centroid(dx.ufl_domain())]
+        domain = dx.ufl_domain()
+        return [f * (_vertex_rule(domain) if self.lumps(w) else dx), gradient * _centroid(domain)]
 
     def forms(self, disc, w_n, mu_n, dt, scheme) -> MixedForms:
         u, dx, x = disc.u, disc.dx, disc.x
@@ -412,14 +442,16 @@ class EntropyFormulation(Formulation):
         # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring); the
         # scheme's older differences do not depend on w
         dtanh = sech2(w) * dw if isinstance(lead, float) and lead == 1.0 else lead * sech2(w) * dw
-        F = [rate * v * dx + pointwise * dx] + gradients
-        J = [ufl.derivative(pointwise * dx, u, du) + dtanh / dt * v * dx]
+        # the terms without derivatives: by the vertex rule where lumped
+        dxm = _vertex_rule(disc.mesh) if self.lumps(w) else dx
+        F = [rate * v * dxm + pointwise * dxm] + gradients
+        J = [ufl.derivative(pointwise * dxm, u, du) + dtanh / dt * v * dxm]
         J += [ufl.derivative(g, u, du) for g in gradients]
         return MixedForms(
             residual=F if gradients else F[0],
             jacobian=J if gradients else J[0],
             energy=self.energy(w, x, dx),
-            mass=ufl.tanh(w) * dx,
+            mass=ufl.tanh(w) * dxm,
             dx=dx,
         )
 
@@ -439,13 +471,13 @@ class EntropyFormulation(Formulation):
         """The DAE in w: ψ̇ = sech² w ẇ in the conservation rows (see the base class);
         the same flux and constitutive terms as :meth:`forms`, at the current state
         (lists of forms on P1 triangles, as there)."""
-        u, dx, x = disc.u, disc.dx, disc.x
+        u, x = disc.u, disc.x
         w, mu = ufl.split(u)
         w_dot, _ = ufl.split(udot)
         v, z = ufl.TestFunctions(disc.W)
         pointwise, edges = self._split_terms(w, mu, w, mu, v, z, x)
         du = ufl.TrialFunction(disc.W)
-        F = (sech2(w) * w_dot * v + pointwise) * dx
+        F = (sech2(w) * w_dot * v + pointwise) * self._zeroth_order_rule(disc, w)
         J = ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
         if edges is None:
             return F, J
@@ -455,7 +487,12 @@ class EntropyFormulation(Formulation):
     def mass_correction_forms(self, disc):
         """∫ tanh w and ∫ sech² w: w ← w + (Mₙ − M)/∫ sech² w after a converged step."""
         w, _ = ufl.split(disc.u)
-        return ufl.tanh(w) * disc.dx, sech2(w) * disc.dx
+        dxm = self._zeroth_order_rule(disc, w)
+        return ufl.tanh(w) * dxm, sech2(w) * dxm
+
+    def _zeroth_order_rule(self, disc, w) -> ufl.Measure:
+        """The measure of the terms without derivatives: the vertex rule where lumped."""
+        return _vertex_rule(disc.mesh) if self.lumps(w) else disc.dx
 
     # ------------------------------------------------------------ admissibility
     def row_scaling_forms(self, disc):
@@ -466,12 +503,20 @@ class EntropyFormulation(Formulation):
             return None
         w, _ = ufl.split(disc.u)
         v, _ = ufl.TestFunctions(disc.W)
-        return sech2(w) * v * disc.dx, v * disc.dx
+        dxm = self._zeroth_order_rule(disc, w)
+        return sech2(w) * v * dxm, v * dxm
 
 
 def _centroid(domain) -> ufl.Measure:
     """The one-point rule: exact for the terms that are constant on a P1 cell."""
     return ufl.Measure("dx", domain=domain, metadata={"quadrature_degree": 1})
+
+
+def _vertex_rule(domain) -> ufl.Measure:
+    """The vertex rule (mass lumping on P1): each integrand at the cell's vertices."""
+    return ufl.Measure(
+        "dx", domain=domain, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1}
+    )
 
 
 def _degree(w) -> int:
