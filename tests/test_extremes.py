@@ -429,3 +429,36 @@ def test_r32_strip_from_the_radial_state_does_not_crawl(comm):
     _, w = sim.gather("w")
     assert np.all(np.isfinite(w)) and np.abs(w).max() < 60  # the core's |w| ≈ 36
     sim.close()
+
+
+@pytest.mark.extreme
+def test_r32_strip_on_the_finer_mesh_does_not_crawl(comm):
+    """The same on 2560 × 4 (h_x = 0.025), where the edge means alone crawled (219
+    steps to t = 2.2e-4, Δt = 7.4e-7) while the time term and the μ equation had the
+    consistent mass: its inverse made the nodal w zigzag next to the core's jump
+    (24.6, 24.9, 23.3, 29.2, then 4.4 at x = 15.575 … 15.675).  Lumped (the
+    triangles' default), the start is monotone across the core's edge and no step may
+    fall below dt_min = 1e-6.  (40 s.)"""
+    from fem_drum.scene import Domain, Initial, Model, Scene, Time
+
+    sc = Scene(
+        domain=Domain(R=32.0, L=4.0, nx=2560, ny=4),
+        model=Model(a=0.03, b=0.9, formulation="entropy"),
+        initial=Initial(
+            start="radial_steady", amplitude=0.05, seed=1, noise="smooth", noise_dx=1.0
+        ),
+        time=Time(dt=1e-4, t_end=100.0, adaptive=True, dt_min=1e-6),
+    )
+    sim = Simulation(sc, comm)
+    X, w = sim.gather("w")
+    # the core's right half up to its jump: w_s falls monotonically towards the
+    # interface (noise 0.05 in w, smooth over 1: a change below 0.05 per cell)
+    row = np.flatnonzero(np.isclose(X[:, 1], 0.0) & (X[:, 0] > 8.0) & (X[:, 0] < 16.0))
+    row = row[np.argsort(X[row, 0])]
+    core = row[w[row] > 20.0]
+    assert np.all(np.diff(w[core]) < 0.05)
+    sim.advance(100.0)
+    hist = sim.history()
+    assert sim.t == 100.0
+    assert np.max(np.abs(hist["mass"] - hist["mass"][0])) <= STRONG_MASS_TOL
+    sim.close()
