@@ -269,10 +269,16 @@ def test_edge_means_reduce_to_the_cell_means_of_1d(comm):
 
 
 @pytest.mark.mpi
-def test_2d_jacobian_matches_central_differences_of_the_residual(comm):
+@pytest.mark.parametrize("lumped", [False, True], ids=["consistent", "lumped"])
+def test_2d_jacobian_matches_central_differences_of_the_residual(comm, monkeypatch, lumped):
     """The 2D Jacobian (edge means, periodic constraint) against central differences of
     the residual, at a saturated state varying along y (|w| up to 40), rows scaled as
-    Newton scales them; the bound as in the 1D test (slaves follow their masters)."""
+    Newton scales them; the bound as in the 1D test (slaves follow their masters).
+    Both mass matrices: the scene's own (consistent: it does not saturate) and the
+    lumped one of saturating scenes."""
+    import fem_drum.timestepping.simulation as simulation
+
+    monkeypatch.setattr(simulation, "saturates", lambda scene: lumped)
     sc = Scene(
         domain=Domain(R=2.0, L=1.0, h=0.1),
         model=Model(a=0.03, b=B, formulation="entropy"),
@@ -287,8 +293,29 @@ def test_2d_jacobian_matches_central_differences_of_the_residual(comm):
     sim.psi_n.x.array[:] = sim.u.x.array[sim.disc.psi_map]
     sim.psi_n.x.array[:] -= np.sign(sim.psi_n.x.array) * 0.5
     sim.dt.value = 0.05
+    assert sim.formulation.lumps(ufl.split(sim.u)[0]) == lumped
     check_jacobian_by_central_differences(sim, comm)
     sim.close()
+
+
+def test_2d_mass_is_lumped_where_the_scene_saturates():
+    """On triangles the entropy form lumps its mass only where "auto" would pick it
+    (the sharp-interface estimate below the ψ form's limit): R = 16, a = 0.03
+    (1 − ψ ≈ 1e-9) is lumped, R = 2 (weak segregation) keeps the consistent mass, and
+    1D never lumps."""
+    from fem_drum.scene.formulation import saturates
+
+    for R, L, expected in ((16.0, 2.0, True), (2.0, 2.0, False), (16.0, None, False)):
+        sc = Scene(
+            domain=Domain(R=R, L=L, h=0.5),
+            model=Model(a=0.03, b=B, formulation="entropy"),
+            initial=Initial(mean=0.0, amplitude=0.0),
+            time=Time(dt=0.01, t_end=1.0),
+        )
+        sim = Simulation(sc, MPI.COMM_SELF)
+        assert sim.formulation.lumped == saturates(sc) == (R == 16.0)
+        assert sim.formulation.lumps(ufl.split(sim.u)[0]) == expected
+        sim.close()
 
 
 # ------------------------------------------------------ conservation and energy

@@ -104,10 +104,11 @@ def test_2d_saturated_start_is_representable(comm):
 def test_2d_entropy_start_is_steady_on_the_2d_mesh(comm):
     """R = 16, a = 0.03 (entropy form, 1 − ψ_s(0) ≈ 1e-9), 64 × 4 cells: the 1D steady
     state is not steady on triangles (the flux and ∇ψ carry the same exact means of
-    sech² w, but the source terms' Gauss rules on triangles are not the interval's,
-    and the steady solve integrates its constraint ∫ψ by the exact cell mean; here it
-    differs from the strip's state by 1.2e-3 in w, 8.4e-3 with the mobility at the
-    Gauss points), so the start is relaxed on a strip of the same cells: without
+    sech² w, but this saturating scene lumps the terms without derivatives on
+    triangles, and the steady solve integrates its constraint ∫ψ by the exact cell
+    mean; here it differs from the strip's state by 1.24 in w and 0.045 in ψ, at the
+    node next to the jump of w — 1.2e-3 in w with the consistent mass, 8.4e-3 with the
+    mobility at the Gauss points), so the start is relaxed on a strip of the same cells: without
     noise it then stays where it is, to Newton's tolerance (stol 1e-10 on the
     increments of w, per step to t = 1).
     """

@@ -28,6 +28,13 @@ on the same mixed P_k × P_k space as the ψ forms.  How each piece is evaluated
   larger by a factor e^{2Δw}: on anisotropic meshes single saturated nodes swung by
   hundreds in w and the step fell to 1e-9 (R = 32, docs/stability.md).  In 1D this is
   the cell mean exactly.  Elsewhere (P2, quadrilaterals) sech² w at the Gauss points.
+- P1 triangles, also: the terms without derivatives — the time term, μ z, (w − s) z —
+  and ∫ tanh w by the vertex rule (mass lumping; :meth:`EntropyFormulation.lumps`).
+  With the consistent mass the μ equation makes the nodal w zigzag next to a core's
+  jump (M⁻¹ of the load concentrated there), and Newton then let fronts of
+  w ≈ 45 … 59 run through the core (or, with only the time term lumped, drove the
+  last core node's w up without bound): the R = 32 strip on h_x = 0.025 crawled at
+  Δt ≈ 4e-7.  1D keeps the consistent mass (it does not crawl).
 - ∫ψ = ∫ tanh w with the residual's quadrature rule: v = 1 sums the conservation rows
   to (that quadrature of tanh w − tanh wₙ)/Δt, so this ∫ψ is conserved to Newton's
   tolerance — not better, ∫ tanh w being nonlinear in w (chord Newton: a defect of
@@ -299,8 +306,8 @@ class EntropyFormulation(Formulation):
         # None: the exact mean of the mobility where it applies (P1 on intervals: the
         # cell mean; P1 on triangles: the edge means), else Gauss points
         self.cell_mean = cell_mean
-        # None: the terms without derivatives on the vertex rule where the edge means
-        # apply (P1 triangles), else the residual's Gauss rule (see :meth:`lumps`)
+        # None or True: the terms without derivatives on the vertex rule where the edge
+        # means apply (P1 triangles); False: the residual's Gauss rule (:meth:`lumps`)
         self.lumped = lumped
         self.row_scaling = row_scaling  # False only to measure what it is for
         self._midpoints = None
@@ -322,21 +329,24 @@ class EntropyFormulation(Formulation):
 
     def lumps(self, w) -> bool:
         """Whether the terms without derivatives — (tanh w − tanh wₙ)/Δt v, μ z and
-        (w − s) z — and ∫ tanh w are integrated by the vertex rule (mass lumping), as
-        on P1 triangles with the edge means unless ``lumped=False``.
+        (w − s) z — and ∫ tanh w are integrated by the vertex rule (mass lumping): on
+        P1 triangles (with the edge means; elsewhere never) unless ``lumped`` is False.
+        The time stepper sets it from the scene: lumped where the scene saturates
+        (:func:`fem_drum.scene.formulation.saturates`, the test by which "auto" picks
+        this form), the consistent mass elsewhere, which is the more accurate one on
+        coarse meshes (docs/stability.md, "The R = 32 start").
 
-        With the consistent mass the μ equation's nodal values are μ − w + s =
+        With the consistent mass the nodal values of μ − w + s are ≈
         M⁻¹(K ψ), and M⁻¹ of the stiffness load concentrated at a saturated core's jump
         of w alternates in sign from node to node (ratio ≈ −0.27 in 1D): at R = 32,
         h_x = 0.025 the last core node before the jump sits at w = 29.2 between 23.3
         and 4.4.  Its conservation row, whose consistent-mass time term is dominated by
-        its less saturated neighbours, then asks for ψ beyond 1 there (Newton drives
-        that node's w up without bound) or cycles: the step fell to 4e-7.  Lumped, each
+        its less saturated neighbours, barely determines it: Newton let fronts of
+        w ≈ 45 … 59 run through the core (with the time term alone lumped it drove that
+        node's w up without bound, or cycled), and the step fell to 4e-7.  Lumped, each
         node's time term and μ are its own (Barrett, Blowey and Garcke's scheme for
         degenerate Cahn–Hilliard); measured in docs/stability.md, "The R = 32 start"."""
         if self.exact_mean(w) != "edge":
-            if self.lumped:
-                raise ValueError("lumped = True needs the edge means (P1 triangles)")
             return False
         return self.lumped is None or bool(self.lumped)
 

@@ -178,6 +178,16 @@ def choose_formulation(scene) -> FormulationChoice:
     )
 
 
+def saturates(scene) -> bool:
+    """Whether the scene's steady state is estimated closer to ±1 than the ψ form
+    carries on its mesh: the test by which "auto" chooses the entropy form (the
+    entropy form lumps its mass on triangles only then, see
+    :meth:`~fem_drum.formulations.entropy.EntropyFormulation.lumps`)."""
+    scene = scene.dimensionless()
+    limit = psi_form_limit(scene.domain.h, scene.domain.degree)
+    return estimate_saturation(scene).log10_gap < limit
+
+
 def resolved(scene, name: str):
     """``scene`` with ``model.formulation`` set to ``name`` (a concrete formulation)."""
     import dataclasses
