@@ -120,6 +120,7 @@ def main(argv=None):
             )
     if args.out and comm.rank == 0:
         path = Path(args.out) / "formulation_2d.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
             w.writeheader()

@@ -145,3 +145,27 @@ def test_formulation_2d_tiny(tmp_path):
         (row,) = list(csv.DictReader(fh))
     assert float(row["auto_vs_artanh"]) == 0.0
     assert float(row["entropy_vs_artanh"]) < float(row["h_vs_h2"])
+
+
+def test_steady_walk_lands_on_the_continuation_state(tmp_path):
+    """benchmarks/steady_walk.py (interpolation from a coarse mesh, then steps in a
+    predicted by w ∝ a, Newton with a larger increment cap) reaches the steady state
+    that the steady solver's own continuation from the flat start finds: R = 4,
+    a = 0.03 → 0.5 on h = 0.05, the same w_s to Newton's tolerance (stol 1e-11
+    relative to max |w| ≈ 10, times the conditioning of a few units)."""
+    import numpy as np
+    from mpi4py import MPI
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import steady_walk
+
+    out = tmp_path / "state.csv"
+    argv = ["--R", "4", "--a0", "0.03", "--a", "0.5", "--h", "0.05", "--h-coarse", "0.1"]
+    assert steady_walk.main(argv + ["--out", str(out)], comm=MPI.COMM_SELF) == 0
+    x, w = np.loadtxt(out, delimiter=",", unpack=True)
+    p = steady_walk.solver(4.0, 0.5, 0.05, MPI.COMM_SELF)
+    p.steady_state()
+    xs, ws = p.gather_unknown()
+    p.destroy()
+    assert np.allclose(x, xs)
+    assert np.max(np.abs(w - ws)) < 1e-8 * np.max(np.abs(ws))

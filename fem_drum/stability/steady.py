@@ -113,8 +113,13 @@ class SteadySolver:
         scene: Scene,
         comm: MPI.Comm = MPI.COMM_WORLD,
         unknown: str | None = None,
+        increment_cap: float = W_INCREMENT_CAP,
     ):
         self.scene = scene.dimensionless()
+        # the largest |δw| per Newton iteration (entropy variable): the time stepper's
+        # by default; a walk in the drive on a fine mesh takes a larger one
+        # (benchmarks/steady_walk.py: nodes next to a jump of w move by ~90 per step)
+        self.increment_cap = float(increment_cap)
         self.comm = comm
         self.domain = radial_domain(self.scene.domain)
         self.mesh = build_mesh(self.domain, comm)
@@ -318,7 +323,7 @@ class SteadySolver:
                     max_it=max_it,
                     jacobian="every_iteration",
                     capped=np.arange(n_owned),
-                    cap=W_INCREMENT_CAP,
+                    cap=self.increment_cap,
                     residual_test=False,
                     relative_stol=True,
                 )
