@@ -36,7 +36,7 @@ from mpi4py import MPI
 B = 0.9
 
 
-def solver(R, a, h, comm, cap=None):
+def solver(R, a, h, comm):
     from fem_drum.scene import Domain, Initial, Model, Scene
     from fem_drum.stability import SteadySolver
 
@@ -45,9 +45,7 @@ def solver(R, a, h, comm, cap=None):
         model=Model(a=a, b=B, formulation="entropy"),
         initial=Initial(mean=0.0, amplitude=0.0),
     )
-    if cap is None:
-        return SteadySolver(scene, comm)
-    return SteadySolver(scene, comm, increment_cap=cap)
+    return SteadySolver(scene, comm)
 
 
 def walk(p, a_from, a_to, max_it, say, step=0.05, smallest=0.005):
@@ -101,10 +99,13 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     xc, wc = coarse.gather_unknown()
     say(f"a = {args.a0:g} on h = {args.h_coarse:g}: μ_s = {coarse.mu:.8g}")
     coarse.destroy()
-    p = solver(args.R, args.a0, args.h, comm, cap=args.cap)
+    p = solver(args.R, args.a0, args.h, comm)
     xs = p.V.tabulate_dof_coordinates()[:, 0]
+    # from the interpolated state with the time stepper's cap (with 50 it wandered
+    # for minutes at R = 64), then the walk with --cap
     state = p.steady_state(guess_unknown=np.interp(xs, xc, wc))
     say(f"a = {args.a0:g} on h = {args.h:g}: μ_s = {state.mu:.8g}, {state.iterations} iterations")
+    p.increment_cap = args.cap
     reached = walk(p, args.a0, args.a, args.max_it, say)
     x, w = p.gather_unknown()
     if comm.rank == 0:

@@ -119,7 +119,7 @@ class SteadySolver:
         # the largest |δw| per Newton iteration (entropy variable): the time stepper's
         # by default; a walk in the drive on a fine mesh takes a larger one
         # (benchmarks/steady_walk.py: nodes next to a jump of w move by ~90 per step)
-        self.increment_cap = float(increment_cap)
+        self._increment_cap = float(increment_cap)
         self.comm = comm
         self.domain = radial_domain(self.scene.domain)
         self.mesh = build_mesh(self.domain, comm)
@@ -153,6 +153,17 @@ class SteadySolver:
         self._steady_forms()
         self._newton = None
         self.state: SteadyState | None = None
+
+    @property
+    def increment_cap(self) -> float:
+        """The largest |δw| per Newton iteration (entropy variable)."""
+        return self._increment_cap
+
+    @increment_cap.setter
+    def increment_cap(self, cap: float) -> None:
+        self._increment_cap = float(cap)
+        if self._newton is not None:
+            self._newton.cap = self._increment_cap
 
     # ---------------------------------------------------------------- parameters
     def parameters(self) -> dict:
@@ -323,7 +334,7 @@ class SteadySolver:
                     max_it=max_it,
                     jacobian="every_iteration",
                     capped=np.arange(n_owned),
-                    cap=self.increment_cap,
+                    cap=self._increment_cap,
                     residual_test=False,
                     relative_stol=True,
                 )
