@@ -276,9 +276,9 @@ def test_2d_jacobian_matches_central_differences_of_the_residual(comm, monkeypat
     Newton scales them; the bound as in the 1D test (slaves follow their masters).
     Both mass matrices: the scene's own (consistent: it does not saturate) and the
     lumped one of saturating scenes."""
-    import fem_drum.timestepping.simulation as simulation
+    import fem_drum.scene.formulation as rule
 
-    monkeypatch.setattr(simulation, "saturates", lambda scene: lumped)
+    monkeypatch.setattr(rule, "saturates", lambda scene: lumped)
     sc = Scene(
         domain=Domain(R=2.0, L=1.0, h=0.1),
         model=Model(a=0.03, b=B, formulation="entropy"),

@@ -68,6 +68,10 @@ class Formulation:
     def __init__(self, physics: Physics):
         self.physics = physics
 
+    def configure(self, scene) -> None:
+        """Choices of the discretisation that depend on the scene, made once by the
+        time stepper before the forms are built (none here)."""
+
     # --------------------------------------------------------- the equations
     def flux_terms(self, mobility, mu_flux, psi, v) -> list:
         """The spatial terms of the conservation law, tested with v (after ∂ψ/∂t v)."""

@@ -327,11 +327,18 @@ class EntropyFormulation(Formulation):
             raise ValueError("the exact mean of sech² w needs P1 on intervals or triangles")
         return kind if self.cell_mean else None
 
+    def configure(self, scene) -> None:
+        """Lump the mass where the scene saturates, unless ``lumped`` was given."""
+        if self.lumped is None:
+            from fem_drum.scene.formulation import saturates
+
+            self.lumped = saturates(scene)
+
     def lumps(self, w) -> bool:
         """Whether the terms without derivatives — (tanh w − tanh wₙ)/Δt v, μ z and
         (w − s) z — and ∫ tanh w are integrated by the vertex rule (mass lumping): on
         P1 triangles (with the edge means; elsewhere never) unless ``lumped`` is False.
-        The time stepper sets it from the scene: lumped where the scene saturates
+        :meth:`configure` sets it from the scene: lumped where the scene saturates
         (:func:`fem_drum.scene.formulation.saturates`, the test by which "auto" picks
         this form), the consistent mass elsewhere, which is the more accurate one on
         coarse meshes (docs/stability.md, "The R = 32 start").
@@ -428,8 +435,7 @@ class EntropyFormulation(Formulation):
         gradient = 0.5 * ufl.inner(grad_psi, grad_psi)
         if self.exact_mean(w) != "edge":
             return (f + gradient) * dx
-        domain = dx.ufl_domain()
-        return [f * (_vertex_rule(domain) if self.lumps(w) else dx), gradient * _centroid(domain)]
+        return [f * self._zeroth_order_rule(w, dx), gradient * _centroid(dx.ufl_domain())]
 
     def forms(self, disc, w_n, mu_n, dt, scheme) -> MixedForms:
         u, dx, x = disc.u, disc.dx, disc.x
@@ -452,8 +458,7 @@ class EntropyFormulation(Formulation):
         # d/dw (tanh w − tanh wₙ) = sech² w, written so (see the module docstring); the
         # scheme's older differences do not depend on w
         dtanh = sech2(w) * dw if isinstance(lead, float) and lead == 1.0 else lead * sech2(w) * dw
-        # the terms without derivatives: by the vertex rule where lumped
-        dxm = _vertex_rule(disc.mesh) if self.lumps(w) else dx
+        dxm = self._zeroth_order_rule(w, dx)
         F = [rate * v * dxm + pointwise * dxm] + gradients
         J = [ufl.derivative(pointwise * dxm, u, du) + dtanh / dt * v * dxm]
         J += [ufl.derivative(g, u, du) for g in gradients]
@@ -487,7 +492,7 @@ class EntropyFormulation(Formulation):
         v, z = ufl.TestFunctions(disc.W)
         pointwise, edges = self._split_terms(w, mu, w, mu, v, z, x)
         du = ufl.TrialFunction(disc.W)
-        F = (sech2(w) * w_dot * v + pointwise) * self._zeroth_order_rule(disc, w)
+        F = (sech2(w) * w_dot * v + pointwise) * self._zeroth_order_rule(w, disc.dx)
         J = ufl.derivative(F, u, du) + shift * ufl.derivative(F, udot, du)
         if edges is None:
             return F, J
@@ -497,12 +502,13 @@ class EntropyFormulation(Formulation):
     def mass_correction_forms(self, disc):
         """∫ tanh w and ∫ sech² w: w ← w + (Mₙ − M)/∫ sech² w after a converged step."""
         w, _ = ufl.split(disc.u)
-        dxm = self._zeroth_order_rule(disc, w)
+        dxm = self._zeroth_order_rule(w, disc.dx)
         return ufl.tanh(w) * dxm, sech2(w) * dxm
 
-    def _zeroth_order_rule(self, disc, w) -> ufl.Measure:
-        """The measure of the terms without derivatives: the vertex rule where lumped."""
-        return _vertex_rule(disc.mesh) if self.lumps(w) else disc.dx
+    def _zeroth_order_rule(self, w, dx) -> ufl.Measure:
+        """The measure of the terms without derivatives: the vertex rule on the domain
+        of ``dx`` where lumped, else ``dx`` (the residual's Gauss rule)."""
+        return _vertex_rule(dx.ufl_domain()) if self.lumps(w) else dx
 
     # ------------------------------------------------------------ admissibility
     def row_scaling_forms(self, disc):
@@ -513,7 +519,7 @@ class EntropyFormulation(Formulation):
             return None
         w, _ = ufl.split(disc.u)
         v, _ = ufl.TestFunctions(disc.W)
-        dxm = self._zeroth_order_rule(disc, w)
+        dxm = self._zeroth_order_rule(w, disc.dx)
         return sech2(w) * v * dxm, v * dxm
 
 

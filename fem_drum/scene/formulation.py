@@ -161,15 +161,13 @@ def choose_formulation(scene) -> FormulationChoice:
     requested = scene.model.formulation
     if requested != "auto":
         return FormulationChoice(requested, requested, "as the scene sets")
-    scene = scene.dimensionless()
-    est = estimate_saturation(scene)
-    limit = psi_form_limit(scene.domain.h, scene.domain.degree)
+    saturated, est, limit = _saturation(scene)
     gap = est.log10_gap
     where = (
         f"sharp-interface estimate of the steady state: μ ≈ {-est.C + 0.0:.3g}, "
         f"w ∈ [{est.w_min:.3g}, {est.w_max:.3g}], 1 − |ψ| ≈ 1e{gap:.1f}"
     )
-    if gap < limit:
+    if saturated:
         return FormulationChoice(
             "entropy", requested, f"auto: {where}, below the ψ form's 1e{limit:.1f}", est
         )
@@ -183,9 +181,15 @@ def saturates(scene) -> bool:
     carries on its mesh: the test by which "auto" chooses the entropy form (the
     entropy form lumps its mass on triangles only then, see
     :meth:`~fem_drum.formulations.entropy.EntropyFormulation.lumps`)."""
+    return _saturation(scene)[0]
+
+
+def _saturation(scene) -> tuple[bool, SaturationEstimate, float]:
+    """(whether the estimate lies below the ψ form's limit, the estimate, the limit)."""
     scene = scene.dimensionless()
+    est = estimate_saturation(scene)
     limit = psi_form_limit(scene.domain.h, scene.domain.degree)
-    return estimate_saturation(scene).log10_gap < limit
+    return est.log10_gap < limit, est, limit
 
 
 def resolved(scene, name: str):

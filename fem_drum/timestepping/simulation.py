@@ -44,7 +44,7 @@ from fem_drum.formulations import make_formulation
 from fem_drum.log import get_logger
 from fem_drum.physics import Physics
 from fem_drum.scene import Scene
-from fem_drum.scene.formulation import choose_formulation, saturates
+from fem_drum.scene.formulation import choose_formulation
 from fem_drum.solver import MPCAssembler, NewtonSolver, PlainAssembler, RowScaling
 from fem_drum.solver.linear import PetscOptionError
 from fem_drum.timestepping.controller import ControllerSettings, StepController
@@ -146,8 +146,7 @@ class Simulation:
         # "auto": the artanh or the entropy form, from the scene (fem_drum.scene.formulation)
         self.formulation_choice = choose_formulation(scene)
         self.formulation = form = make_formulation(self.formulation_choice.name, self.physics)
-        if getattr(form, "lumped", False) is None:  # the entropy form: lumped mass on
-            form.lumped = saturates(scene)  # triangles where the scene saturates
+        form.configure(scene)  # the entropy form: lumped mass where the scene saturates
         self.scheme = make_scheme(scene.time)
         # the unknown's first component one step ago (ψₙ, or wₙ)
         self.psi_n = fem.Function(disc.psi_space, name=f"{form.unknown}_n")
