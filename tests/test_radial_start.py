@@ -102,25 +102,30 @@ def test_2d_saturated_start_is_representable(comm):
 
 @pytest.mark.mpi
 def test_2d_entropy_start_is_steady_on_the_2d_mesh(comm):
-    """R = 16, a = 0.03 (entropy form, 1 − ψ_s(0) ≈ 1e-9), 64 × 4 cells: the 1D steady
-    state is not steady on triangles (the flux and ∇ψ carry the same exact means of
-    sech² w, but this saturating scene lumps the terms without derivatives on
-    triangles, and the steady solve integrates its constraint ∫ψ by the exact cell
-    mean; here it differs from the strip's state by 1.24 in w and 0.045 in ψ, at the
-    node next to the jump of w — 1.2e-3 in w with the consistent mass, 8.4e-3 with the
-    mobility at the Gauss points), so the start is relaxed on a strip of the same cells: without
-    noise it then stays where it is, to Newton's tolerance (stol 1e-10 on the
-    increments of w, per step to t = 1).
+    """R = 16, a = 0.03 (entropy form, 1 − ψ_s(0) ≈ 1e-9), 64 × 4 cells: this
+    saturating scene lumps the terms without derivatives on triangles, and so does its
+    steady solve by default, so the 1D state is the strip's y-independent state to
+    Newton's tolerance.  With the consistent mass (``lumped=False``) it is not steady on
+    the triangles: it differs from the strip's state by 1.24 in w and 0.045 in ψ at the
+    node next to the jump of w, which is why the start is still relaxed on a strip of
+    the same cells (its other formulations).  Without noise the start then stays where
+    it is, to Newton's tolerance (stol 1e-10 on the increments of w, per step to t = 1).
     """
     sc = scene(R=16.0, L=4.0, h=0.5)
     sim = Simulation(sc, comm)
     assert sim.formulation.name == "entropy"
     x, w0 = sim.gather("w")
-    ref = SteadySolver(sc, MPI.COMM_SELF, "w")
-    xs, ws = ref.gather(ref.steady_state().unknown)
-    ref.destroy()
-    # why the strip: far beyond Newton's resolution
-    assert np.max(np.abs(w0 - np.interp(x[:, 0], xs, ws))) > 1e4 * 1e-10
+    gaps = {}
+    for lumped in (None, False):
+        ref = SteadySolver(sc, MPI.COMM_SELF, "w", lumped=lumped)
+        xs, ws = ref.gather(ref.steady_state().unknown)
+        ref.destroy()
+        gaps[lumped] = np.max(np.abs(w0 - np.interp(x[:, 0], xs, ws)))
+    # the strip relaxes with backward Euler to its stol: each of its ≤ 16 steps within
+    # Newton's tolerance (relative to max |w| ≈ 10) of the fixed point
+    assert gaps[None] < 16 * 10 * 1e-10
+    # why the strip where the mass is consistent: far beyond Newton's resolution
+    assert gaps[False] > 1e4 * 1e-10
     sim.advance(1.0)
     _, w1 = sim.gather("w")
     steps = len(sim.records) - 1

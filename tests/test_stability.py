@@ -276,6 +276,73 @@ def test_2d_solver_grows_at_the_computed_rate(comm, k_index, dt, t_end):
 
 
 @pytest.mark.mpi
+def test_lumped_pencil_is_the_2d_lumped_runs_own_rate(comm):
+    """R = 16, a = 0.03 on 64 × 8 cells (L = 4): this scene saturates, so its 2D time
+    stepper lumps the mass, and so do its steady state and pencil by default.  On the
+    mesh of right triangles the 2D operator about the y-independent state is then the
+    1D pencil times the three-point difference in y, so backward Euler steps of the 2D
+    run from w_s + ε η cos(k y) decay per step by exactly 1/(1 − σ Δt) with σ the
+    pencil's at k_h = 2 sin(k h_y/2)/h_y.  Budget: the mode's own nonlinear correction
+    is O(ε²) = 1e-6 (the quadratic terms feed modes 0 and 2k, not k) and Newton's stol
+    1e-10 on increments of w (max |w| ≈ 10) against a change of the mode of
+    ε|σ|Δt/(1 + |σ|Δt) = 5e-4 per step is 2e-6: 1e-5.  Measured 3e-8.  The consistent
+    pencil (110 % off here, on a mesh that does not resolve σ) and k instead of k_h
+    (5 %) lie far outside it: the identity is the lumped pencil's."""
+    from fem_drum.stability import axial_wavenumber
+
+    R16, L, nx, ny, dt, eps = 16.0, 4.0, 64, 8, 0.5, 1e-3
+    k = 2 * math.pi / L
+    k_h = axial_wavenumber(k, L / ny)
+    scene = Scene(
+        domain=Domain(R=R16, L=L, nx=nx, ny=ny),
+        model=Model(a=0.03, b=B),
+        initial=Initial(mean=0.0, amplitude=0.0, start="radial_steady"),
+        time=Time(dt=dt, t_end=10 * dt, adaptive=False, scheme="backward_euler"),
+    )
+    rates = {}
+    for lumped in (None, False):
+        p = RadialStability(scene, MPI.COMM_SELF, lumped=lumped)
+        assert p.lumped == (lumped is None)
+        p.steady_state()
+        sigma, (eta,) = p.rates(k_h, vectors=True)
+        rates[lumped] = float(sigma[0])
+        if lumped is None:
+            rates["k"] = p.sigma_max(k)
+            xs, ws = p.gather(p.u)
+            _, shape = p.gather(eta)
+            shape = shape / np.max(np.abs(shape))
+        p.destroy()
+    sim = Simulation(scene, comm)
+    assert sim.formulation.name == "entropy" and sim.formulation.lumped
+
+    def mode():
+        coords, values = sim.gather("w")
+        xg, _, grid = to_grid(coords, values, R16, L)
+        coef = 2 * np.fft.rfft(grid[:, :-1], axis=1)[:, 1].real / (grid.shape[1] - 1)
+        weight = np.interp(xg, xs, shape)
+        return np.sum(coef * weight) / np.sum(weight * weight)
+
+    sim.set_initial_unknown(
+        lambda X: np.interp(X[0], xs, ws) + eps * np.interp(X[0], xs, shape) * np.cos(k * X[1]),
+        mean=0.0,
+    )
+    amps = [mode()]
+    for j in range(1, 6):
+        sim.advance(j * dt)
+        amps.append(mode())
+    sim.close()
+    amps = np.array(amps)
+    measured = (1 - amps[:-1] / amps[1:]) / dt  # backward Euler: a_{n+1} = a_n/(1 − σΔt)
+    sigma = rates[None]
+    if comm.rank == 0:
+        print(f"\nσ(k_h) = {sigma:.9g}, per step {measured}, consistent {rates[False]:.6g}")
+    assert sigma < 0
+    assert np.max(np.abs(measured / sigma - 1)) < 1e-5
+    assert abs(rates[False] / sigma - 1) > 100 * 1e-5
+    assert abs(rates["k"] / sigma - 1) > 100 * 1e-5
+
+
+@pytest.mark.mpi
 def test_papers_claims_and_the_critical_drives(comm):
     """The paper: a = 0.03, b = 0.9, R = 4 forms axial bands; a = 0.1 stays radial only.
     The band window in a is bounded by two critical drives; they converge under

@@ -508,7 +508,7 @@ class EntropyFormulation(Formulation):
     def _zeroth_order_rule(self, w, dx) -> ufl.Measure:
         """The measure of the terms without derivatives: the vertex rule on the domain
         of ``dx`` where lumped, else ``dx`` (the residual's Gauss rule)."""
-        return _vertex_rule(dx.ufl_domain()) if self.lumps(w) else dx
+        return vertex_rule(dx.ufl_domain()) if self.lumps(w) else dx
 
     # ------------------------------------------------------------ admissibility
     def row_scaling_forms(self, disc):
@@ -528,7 +528,7 @@ def _centroid(domain) -> ufl.Measure:
     return ufl.Measure("dx", domain=domain, metadata={"quadrature_degree": 1})
 
 
-def _vertex_rule(domain) -> ufl.Measure:
+def vertex_rule(domain) -> ufl.Measure:
     """The vertex rule (mass lumping on P1): each integrand at the cell's vertices."""
     return ufl.Measure(
         "dx", domain=domain, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1}

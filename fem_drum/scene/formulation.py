@@ -184,6 +184,16 @@ def saturates(scene) -> bool:
     return _saturation(scene)[0]
 
 
+def time_stepper_lumps(scene) -> bool:
+    """Whether the entropy form's time stepper lumps the mass on this scene: on P1
+    triangles where the scene saturates (:meth:`EntropyFormulation.configure
+    <fem_drum.formulations.entropy.EntropyFormulation.configure>`, :meth:`lumps
+    <fem_drum.formulations.entropy.EntropyFormulation.lumps>`).  The steady radial
+    state and its pencil follow it (:class:`~fem_drum.stability.SteadySolver`)."""
+    d = scene.domain
+    return d.dim == 2 and d.degree == 1 and d.cell == "triangle" and saturates(scene)
+
+
 def _saturation(scene) -> tuple[bool, SaturationEstimate, float]:
     """(whether the estimate lies below the ψ form's limit, the estimate, the limit)."""
     scene = scene.dimensionless()

@@ -19,7 +19,14 @@ from fem_drum.stability.diagrams import (
     phase_diagram,
     stack,
 )
-from fem_drum.stability.spectrum import EPS_PREFIX, LAMBDA_TOL, REGIMES, Dispersion, RadialStability
+from fem_drum.stability.spectrum import (
+    EPS_PREFIX,
+    LAMBDA_TOL,
+    REGIMES,
+    Dispersion,
+    RadialStability,
+    axial_wavenumber,
+)
 from fem_drum.stability.steady import (
     DIRECT,
     BorderedAssembler,
@@ -42,6 +49,7 @@ __all__ = [
     "SteadySolver",
     "SteadyState",
     "SteadyStateError",
+    "axial_wavenumber",
     "critical_drives",
     "periodic_modes",
     "phase_diagram",

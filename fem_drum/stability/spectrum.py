@@ -35,6 +35,17 @@ of whose entries carry S, are scaled by ∫φᵢ/∫ S φᵢ (in A and B alike: 
 pencil), so that no pivot is of size 1e-34.  λ₀ is that of H_w η = λ S η, the same
 operator (H(Sη) = H_w η).  Mass-conserving k = 0 modes have ∫ S η = 0.  The
 eigenfunctions returned are η, directions of w.
+
+Where the scene's 2D time stepper lumps the mass (P1 triangles, a saturating scene:
+:func:`fem_drum.scene.formulation.time_stepper_lumps`; ``lumped`` to choose), the steady
+state and the pencil lump theirs too: the terms without x-derivatives on the vertex rule,
+the axial mobility S at the nodes.  On the structured mesh of right triangles the 2D
+lumped operator about a y-independent state is then the 1D pencil in x times the
+three-point difference in y, exactly, so the pencil at k_h = 2 sin(k h_y/2)/h_y
+(:func:`axial_wavenumber`) gives the 2D run's own rate of the mode cos(k y) — measured:
+backward Euler steps of the 2D run decay at the pencil's rate to 3e-8 relative
+(tests/test_stability.py).  With the consistent mass no such identity holds (the 2D mass
+matrix is not a product); the pencil is then an approximation of the same order.
 """
 
 from __future__ import annotations
@@ -75,6 +86,13 @@ ROUGH_TOL = 1e-6
 # where even that fails: loose solves that lower the shift by 10× per stage
 CASCADE_TOL = 1e-3
 CASCADE_STAGES = 8
+
+
+def axial_wavenumber(k: float, h_y: float) -> float:
+    """The wavenumber of the 1D pencil that gives the 2D lumped P1 run's rate of the
+    axial mode cos(k y) on axial spacing ``h_y``: k_h = 2 sin(k h_y/2)/h_y, whose k_h²
+    is the three-point difference's eigenvalue (k² (1 − (k h_y)²/12 + …))."""
+    return 2.0 * math.sin(0.5 * k * h_y) / h_y
 
 
 class EigenSolveError(RuntimeError):
@@ -121,7 +139,8 @@ class RadialStability(SteadySolver):
     of its axial modes: the eigenproblems, their bounds and the classification.
 
     ``eps_tol`` is the SLEPc tolerance of every eigen solve; options under the prefix
-    ``EPS_PREFIX`` override the solver's settings.
+    ``EPS_PREFIX`` override the solver's settings.  ``lumped``: the mass of the steady
+    state and of the pencil (:class:`SteadySolver`; the module docstring).
     """
 
     def __init__(
@@ -130,8 +149,9 @@ class RadialStability(SteadySolver):
         comm: MPI.Comm = MPI.COMM_WORLD,
         eps_tol: float = 1e-11,
         unknown: str | None = None,
+        lumped: bool | None = None,
     ):
-        super().__init__(scene, comm, unknown)
+        super().__init__(scene, comm, unknown, lumped=lumped)
         self.eps_tol = eps_tol
         self._scale = None  # left scaling of the pencil's v rows (entropy variable)
         if self.entropy:
@@ -193,39 +213,41 @@ class RadialStability(SteadySolver):
         S = ufl.max_value(sech2(w_s), MOBILITY_FLOOR)
         M = ufl.max_value(form.mobility(w_s), MOBILITY_FLOOR)
         self.M = M
-        dx, k2, g = self.dx, self.k2, ufl.grad
+        dx, dxm, k2, g = self.dx, self.dxm, self.k2, ufl.grad
         # the linearised local part (1 − s′ S) η and ∇ψ's derivative (Sη)′, from UFL
         dlocal = ufl.derivative(form.mu_source(w_s, x), w_s, eta)
         dgrad = ufl.derivative(form.gradient_psi(w_s), w_s, eta)
-        a = (
-            -M * ufl.inner(g(nu), g(v))
-            - k2 * M * nu * v
-            + nu * z
-            - dlocal * z
-            - ufl.inner(dgrad, g(z))
-            - k2 * S * eta * z
-        ) * dx
-        self._A = fem.form(a)
-        self._B = fem.form(S * eta * v * dx)
-        self.Amat = fpetsc.create_matrix(self._A)
+        # lumped (the 2D run's mass, ``self.lumped``): the terms without x-derivatives on
+        # the vertex rule, the axial flux's mobility S at the nodes as on the 2D mesh's
+        # axial edges
+        M_axial = S if self.lumped else M
+        # one form per quadrature rule (DOLFINx 0.9: fem_drum.solver.assembly)
+        a = [
+            (-M * ufl.inner(g(nu), g(v)) - ufl.inner(dgrad, g(z))) * dx,
+            (-k2 * M_axial * nu * v + nu * z - dlocal * z - k2 * S * eta * z) * dxm,
+        ]
+        self._A = [fem.form(f) for f in self._per_rule(a)]
+        self._B = fem.form(S * eta * v * dxm)
+        self.Amat = fpetsc.create_matrix(self._A[0])
         self.Bmat = fpetsc.create_matrix(self._B)
         # the v-row scaling ∫φᵢ / ∫ S φᵢ on W (1 on the ν rows' partner z rows)
-        self._row_forms = (fem.form(S * v * dx), fem.form(v * dx))
+        self._row_forms = (fem.form(S * v * dxm), fem.form(v * dxm))
         # H_w η = λ S η on the w space
         u, zz = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
-        self._H = fem.form(
-            (
-                ufl.derivative(form.mu_source(w_s, x), w_s, u) * zz
-                + ufl.inner(ufl.derivative(form.gradient_psi(w_s), w_s, u), g(zz))
-            )
-            * dx
-        )
-        self.Hmat = fpetsc.create_matrix(self._H)
-        self._HB = fem.form(S * u * zz * dx)
+        h = [
+            ufl.inner(ufl.derivative(form.gradient_psi(w_s), w_s, u), g(zz)) * dx,
+            ufl.derivative(form.mu_source(w_s, x), w_s, u) * zz * dxm,
+        ]
+        self._H = [fem.form(f) for f in self._per_rule(h)]
+        self.Hmat = fpetsc.create_matrix(self._H[0])
+        self._HB = fem.form(S * u * zz * dxm)
         self.Mmat = fpetsc.create_matrix(self._HB)
         self._mob_integral = fem.form(M * dx)
         self._probe = fem.Function(self._phi_space)
-        self._probe_forms = (fem.form(S * self._probe * dx), fem.form(abs(S * self._probe) * dx))
+        self._probe_forms = (
+            fem.form(S * self._probe * dxm),
+            fem.form(abs(S * self._probe) * dxm),
+        )
         # f″(ψ_s) = cosh² w_s − s′ = (1 − s′ S)/S (finite for |w| < 350)
         psi = ufl.variable(ufl.tanh(w_s))
         ds = ufl.diff(self.physics.drive(psi, x), psi)
@@ -234,11 +256,17 @@ class RadialStability(SteadySolver):
         self._fpp_expr = fem.Expression(self.fpp, X)
         self._M_expr = fem.Expression(M, X)
 
-    def _assemble_pencil(self, A, B, a_form, b_form, scale_rows: bool):
-        """A, B ← the forms at the current state; in the entropy variable the v rows of
-        both scaled by ∫φᵢ/∫ S φᵢ (``scale_rows``)."""
+    def _per_rule(self, integrals: list) -> list:
+        """The integrals [Gauss rule, zeroth-order rule] as the forms to assemble: two
+        where the mass is lumped (one form per quadrature rule), else their sum."""
+        return integrals if self.lumped else [sum(integrals[1:], integrals[0])]
+
+    def _assemble_pencil(self, A, B, a_forms, b_form, scale_rows: bool):
+        """A, B ← the forms at the current state (``a_forms`` a list, summed); in the
+        entropy variable the v rows of both scaled by ∫φᵢ/∫ S φᵢ (``scale_rows``)."""
         A.zeroEntries()
-        fpetsc.assemble_matrix(A, a_form)
+        for form in a_forms:  # DOLFINx adds into the matrix (the same cell sparsity)
+            fpetsc.assemble_matrix(A, form)
         A.assemble()
         if b_form is not None:
             B.zeroEntries()

@@ -52,10 +52,15 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem_drum.discretisation import build_mesh, quadrature_degree
-from fem_drum.formulations.entropy import W_INCREMENT_CAP, EntropyFormulation, sech2
+from fem_drum.formulations.entropy import (
+    W_INCREMENT_CAP,
+    EntropyFormulation,
+    sech2,
+    vertex_rule,
+)
 from fem_drum.physics import Physics
 from fem_drum.scene import Domain, Scene
-from fem_drum.scene.formulation import choose_formulation
+from fem_drum.scene.formulation import choose_formulation, time_stepper_lumps
 from fem_drum.solver import NewtonSolver
 
 # MUMPS for the saddle-point systems (bordered Newton matrix, A − τB): zero diagonal
@@ -106,6 +111,13 @@ class SteadySolver:
     (2D scenes: its cells across), q, f′ and the mobility from :class:`Physics` — the
     same objects the time stepper uses.  ``a``, ``b`` and ``c`` are ``fem.Constant``\\ s,
     so :meth:`set_parameters` moves through a phase diagram without recompiling.
+
+    ``lumped`` (entropy variable, P1): integrate the terms without derivatives, w − s −
+    μ_s and the constraint's ∫ tanh w, by the vertex rule, as the 2D time stepper does
+    on triangles where the scene saturates; the default (None) follows that stepper
+    (:func:`~fem_drum.scene.formulation.time_stepper_lumps`), so that the state is the
+    run's own y-independent steady state (measured: the 2D strip's state to 4e-14 in w
+    at R = 16, h = 0.5, where the consistent one differs by 1.24).
     """
 
     def __init__(
@@ -114,6 +126,7 @@ class SteadySolver:
         comm: MPI.Comm = MPI.COMM_WORLD,
         unknown: str | None = None,
         increment_cap: float = W_INCREMENT_CAP,
+        lumped: bool | None = None,
     ):
         self.scene = scene.dimensionless()
         # the largest |δw| per Newton iteration (entropy variable): the time stepper's
@@ -146,6 +159,15 @@ class SteadySolver:
         # the function Newton solves for: ψ_s itself, or w_s (ψ_s then its nodal tanh)
         self.u = fem.Function(self.V, name="w_s") if self.entropy else self.psi
         self.formulation = EntropyFormulation(self.physics) if self.entropy else None
+        # the mass matrix of the terms without derivatives: lumped where the scene's own
+        # time stepper lumps it (2D P1 triangles, a saturating scene), so that the
+        # radial state and its pencil are those of the run's discretisation
+        if lumped is None:
+            lumped = self.entropy and time_stepper_lumps(self.scene)
+        if lumped and not (self.entropy and deg == 1):
+            raise ValueError("lumped = True needs the entropy variable (unknown 'w') and P1")
+        self.lumped = bool(lumped)
+        self.dxm = vertex_rule(self.mesh) if self.lumped else self.dx
         self.mu = 0.0
         self.volume = comm.allreduce(
             fem.assemble_scalar(fem.form(fem.Constant(self.mesh, 1.0) * self.dx)), op=MPI.SUM
@@ -189,8 +211,8 @@ class SteadySolver:
         w = ufl.TestFunction(self.V)
         psi, x, dx = self.psi, self.x, self.dx
         F = (self.physics.fprime(psi, x) * w + ufl.inner(ufl.grad(psi), ufl.grad(w))) * dx
-        self._F = fem.form(F)
-        self._J = fem.form(ufl.derivative(F, psi, ufl.TrialFunction(self.V)))
+        self._F = [fem.form(F)]
+        self._J = [fem.form(ufl.derivative(F, psi, ufl.TrialFunction(self.V)))]
         self._mass = fem.form(psi * dx)
         self._ones = fpetsc.assemble_vector(fem.form(w * dx))
         self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
@@ -201,13 +223,17 @@ class SteadySolver:
         with ∇μ = 0) and the constraint ∫ tanh w (exact cell means for 1D P1), whose
         row, its derivative, changes with the state."""
         z = ufl.TestFunction(self.V)
-        w, x, dx, form = self.u, self.x, self.dx, self.formulation
-        F = (form.mu_source(w, x) * z + ufl.inner(form.gradient_psi(w), ufl.grad(z))) * dx
-        self._F = fem.form(F)
-        self._J = fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V)))
-        # two constraints: the time stepper's (∫ tanh w by the residual's Gauss rule,
-        # the default) and the exact cell means (1D P1), taken where the first fails
-        self._constraints = {"gauss": (fem.form(ufl.tanh(w) * dx), fem.form(sech2(w) * z * dx))}
+        w, x, dx, dxm, form = self.u, self.x, self.dx, self.dxm, self.formulation
+        # one form per quadrature rule (DOLFINx 0.9: fem_drum.solver.assembly)
+        Fs = [ufl.inner(form.gradient_psi(w), ufl.grad(z)) * dx, form.mu_source(w, x) * z * dxm]
+        if not self.lumped:
+            Fs = [sum(Fs[1:], Fs[0])]
+        self._F = [fem.form(F) for F in Fs]
+        self._J = [fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V))) for F in Fs]
+        # two constraints: the time stepper's (∫ tanh w by the residual's Gauss rule, or
+        # the vertex rule where lumped; the default) and the exact cell means (1D P1),
+        # taken where the first fails
+        self._constraints = {"gauss": (fem.form(ufl.tanh(w) * dxm), fem.form(sech2(w) * z * dxm))}
         psi = form.psi_cell_mean(w)
         if form._use_cell_mean(w):
             self._constraints["exact"] = (
@@ -538,8 +564,9 @@ class BorderedAssembler:
         self.mu_row = self.N
         self.mean = problem.mean
         self.u = problem.u
-        self.J = fpetsc.create_matrix(problem._J)
-        self.Fvec = fpetsc.create_vector(problem._F)
+        # the residual and Jacobian as lists of forms, one per quadrature rule
+        self.J = fpetsc.create_matrix(problem._J[0])
+        self.Fvec = fpetsc.create_vector(problem._F[0])
         nloc = self.n + (1 if self.owns_mu else 0)
         self.A = PETSc.Mat().createAIJ(((nloc, self.N + 1), (nloc, self.N + 1)), comm=comm)
         self.A.setPreallocationNNZ((8, 8))
@@ -555,7 +582,8 @@ class BorderedAssembler:
         p = self.p
         with self.Fvec.localForm() as loc:
             loc.set(0.0)
-        fpetsc.assemble_vector(self.Fvec, p._F)
+        for form in p._F:  # DOLFINx adds into the vector
+            fpetsc.assemble_vector(self.Fvec, form)
         self.Fvec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         mass = p.comm.allreduce(fem.assemble_scalar(p._mass), op=MPI.SUM)
         arr = self.b.getArray()
@@ -566,7 +594,8 @@ class BorderedAssembler:
 
     def jacobian(self) -> PETSc.Mat:
         self.J.zeroEntries()
-        fpetsc.assemble_matrix(self.J, self.p._J)
+        for form in self.p._J:  # DOLFINx adds into the matrix (the same cell sparsity)
+            fpetsc.assemble_matrix(self.J, form)
         self.J.assemble()
         A = self.A
         A.zeroEntries()
