@@ -44,16 +44,22 @@ import numpy as np
 MODES = 8
 
 
-def predicted(scene, ks, comm):
-    """λ₀ and σ_max at ks on the scene's radial mesh (its cells across)."""
-    from fem_drum.stability import RadialStability
+def predicted(scene, ks, comm, h_y):
+    """λ₀ and σ_max at ks on the scene's radial mesh (its cells across), and whether the
+    pencil is lumped.  Lumped (the 2D run's own mass, :class:`RadialStability`'s
+    default on P1 triangles where the scene saturates): σ at the discrete axial
+    wavenumber k_h = 2 sin(k h_y/2)/h_y of the run's axial spacing ``h_y``, which makes
+    it the 2D run's rate itself (fem_drum.stability.spectrum)."""
+    from fem_drum.stability import RadialStability, axial_wavenumber
 
     st = RadialStability(scene, comm)
     st.steady_state()
     lam0 = st.lambda0()
-    sig = np.array([st.sigma_max(k) for k in ks])
+    kk = [axial_wavenumber(k, h_y) if st.lumped else k for k in ks]
+    sig = np.array([st.sigma_max(k) for k in kk])
+    lumped = st.lumped
     st.destroy()
-    return lam0, sig
+    return lam0, sig, lumped
 
 
 def on_grid(sim):
@@ -200,23 +206,27 @@ def run(args):
     scene = scene_of(args)
     nx = scene.domain.cells()[0]
     ks = 2 * np.pi * np.arange(1, MODES + 1) / args.L
+    h_y = args.L / scene.domain.cells()[1]
     meta_path = out / "prediction.json"
     if comm.rank == 0 and not (args.restart and meta_path.exists()):
         meta = {"R": args.R, "L": args.L, "a": args.a, "b": args.b, "k": ks.tolist()}
         if not args.no_spectrum:
             pairs = [("run", nx)] + ([("fine", args.refine * nx)] if args.refine > 1 else [])
             for label, n in pairs:
-                lam0, sig = predicted(scene_of(args, nx=n), ks, MPI.COMM_SELF)
+                lam0, sig, lumped = predicted(scene_of(args, nx=n), ks, MPI.COMM_SELF, h_y)
                 meta[label] = {
                     "nx": n,
                     "h_x": 2 * args.R / n,
+                    "h_y": h_y,
+                    "lumped": lumped,
                     "lambda0": lam0,
                     "sigma": sig.tolist(),
                 }
                 rates = ", ".join(f"{s:.3e}" for s in sig)
+                mass = "lumped, at k_h" if lumped else "consistent"
                 print(
                     f"σ(k_n), n = 1…{MODES}, {label} radial mesh (nx = {n}, h_x = "
-                    f"{2 * args.R / n:g}): λ₀ = {lam0:.5g}; {rates}",
+                    f"{2 * args.R / n:g}; {mass}): λ₀ = {lam0:.5g}; {rates}",
                     flush=True,
                 )
         meta_path.write_text(json.dumps(meta, indent=1))
