@@ -288,7 +288,7 @@ def test_lumped_pencil_is_the_2d_lumped_runs_own_rate(comm):
     ε|σ|Δt/(1 + |σ|Δt) = 5e-4 per step is 2e-6: 1e-5.  Measured 3e-8.  The consistent
     pencil (110 % off here, on a mesh that does not resolve σ) and k instead of k_h
     (5 %) lie far outside it: the identity is the lumped pencil's."""
-    from fem_drum.stability import axial_wavenumber
+    from fem_drum.stability import axial_wavenumber, periodic_modes
 
     R16, L, nx, ny, dt, eps = 16.0, 4.0, 64, 8, 0.5, 1e-3
     k = 2 * math.pi / L
@@ -308,6 +308,10 @@ def test_lumped_pencil_is_the_2d_lumped_runs_own_rate(comm):
         rates[lumped] = float(sigma[0])
         if lumped is None:
             rates["k"] = p.sigma_max(k)
+            # `fem-drum stability`'s table of the periodic modes: the run's k_h too
+            modes = periodic_modes(p, L, 0.0)
+            assert modes["k_h"][0] == pytest.approx(k_h, rel=1e-14)
+            assert modes["sigma"][0] == pytest.approx(rates[None], rel=1e-8)
             xs, ws = p.gather(p.u)
             _, shape = p.gather(eta)
             shape = shape / np.max(np.abs(shape))

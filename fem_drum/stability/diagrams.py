@@ -12,7 +12,7 @@ from mpi4py import MPI
 
 from fem_drum.log import get_logger
 from fem_drum.scene import Scene
-from fem_drum.stability.spectrum import REGIMES, RadialStability
+from fem_drum.stability.spectrum import REGIMES, RadialStability, axial_wavenumber
 from fem_drum.stability.steady import SteadyStateError
 
 _log = get_logger("stability.diagrams")
@@ -156,11 +156,20 @@ def critical_drives(
 # ------------------------------------------------------------------ periodic drums
 def periodic_modes(problem: RadialStability, L: float, k_cut: float) -> dict:
     """The axial modes k_n = 2πn/L a periodic drum of length L can hold, from n = 1 up
-    to just past the band edge k_c, with their growth rates."""
+    to just past the band edge k_c, with their growth rates.  Where the pencil is lumped
+    (the 2D run's mass, :class:`RadialStability`) and L is the scene's, σ is taken at
+    the run's discrete wavenumber k_h = 2 sin(k h_y/2)/h_y (``"k_h"``), the 2D run's own
+    rate of cos(k_n y)."""
     n_max = max(1, int(math.floor(k_cut * L / (2 * math.pi))) + 1)
     n = np.arange(1, n_max + 1)
     k = 2 * math.pi * n / L
-    return {"n": n, "k": k, "sigma": np.array([problem.sigma_max(kk) for kk in k])}
+    domain = problem.scene.domain
+    k_h = k
+    if problem.lumped and domain.L is not None and math.isclose(L, domain.L):
+        h_y = domain.L / domain.cells()[1]
+        k_h = np.array([axial_wavenumber(kk, h_y) for kk in k])
+    sigma = np.array([problem.sigma_max(kk) for kk in k_h])
+    return {"n": n, "k": k, "k_h": k_h, "sigma": sigma}
 
 
 # ------------------------------------------------------------- resolved radial meshes

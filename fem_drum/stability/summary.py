@@ -21,6 +21,11 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
         f"ψ_s(0) = {np.interp(0.0, x, psi):+.6f}, ψ_s(±R) = {psi[0]:+.6f} / {psi[-1]:+.6f}, "
         f"{problem.state.iterations} Newton iterations",
     ]
+    if problem.lumped:
+        lines.append(
+            "mass              lumped (vertex rule), as the scene's 2D time stepper; "
+            "periodic modes at its k_h = 2 sin(k h_y/2)/h_y"
+        )
     if d.unknown == "w" and d.unknown_s is not None:  # saturated cores: ψ_s rounds to ±1
         from fem_drum.formulations.entropy import log10_gap_of_w
 
@@ -51,9 +56,9 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
         lines.append(
             f"periodic L = {L:g}  L/λ* = {L / d.wavelength:.2f}; fastest periodic mode n = {best}"
         )
-        lines.append("   n          k      σ(k)")
-        for n, k, s in zip(modes["n"], modes["k"], modes["sigma"]):
-            lines.append(f"  {n:2d}  {k:9.5f}  {s:+.6g}")
+        lines.append("   n          k        k_h      σ(k_h)")
+        for n, k, kh, s in zip(modes["n"], modes["k"], modes["k_h"], modes["sigma"]):
+            lines.append(f"  {n:2d}  {k:9.5f}  {kh:9.5f}  {s:+.6g}")
     if d.k.size:
         lines.append("   k          σ_max(k)")
         lines.extend(f"  {k:9.5f}  {s:+.6g}" for k, s in zip(d.k, d.sigma))
