@@ -3,11 +3,14 @@
 For each 1D case (a, R, b, h) from noise 0.05 (seed 1), adaptive: what the rule picks
 (and its estimate of the steady state's closest approach to ±1), whether the ψ
 (artanh) form runs to t_end, where it stops if not, and both forms' steps, wall time
-and cost per step (entropy / ψ).  One process, one case at a time.
+and cost per step (entropy / ψ).  One process, one case at a time.  ``--L``: the same
+cases as 2D drums of axial length L (periodic, the scene's h along too), the rule's
+threshold checked where the 2D scenes live (``GRID_2D`` by default).
 
     python3 benchmarks/formulation_rule.py                    # the grid, markdown + CSV
     python3 benchmarks/formulation_rule.py --t-end 2000 --csv out.csv
     python3 benchmarks/formulation_rule.py --case 0.2 4 0.9 0.2
+    python3 benchmarks/formulation_rule.py --L 8 --t-end 200 --csv out2d.csv
 """
 
 from __future__ import annotations
@@ -50,10 +53,25 @@ GRID = (
     + [(a, 4.0, 0.9, 2.0) for a in (0.03, 0.1, 0.15)]
 )
 
+# 2D (``--L``): the 1D cases around the threshold on the 2D scenes' meshes
+GRID_2D = (
+    [
+        (a, 4.0, 0.9, h)
+        for h in (0.25, 0.5)
+        for a in (0.1, 0.11, 0.12, 0.13, 0.14, 0.15, 0.2, 0.25, 0.3, 0.5)
+    ]
+    + [
+        (0.03, R, 0.9, h)
+        for h in (0.25, 0.5)
+        for R in (6.0, 7.0, 7.5, 7.75, 8.0, 8.5, 8.75, 9.0, 10.0, 12.0)
+    ]
+    + [(0.0, 4.0, b, 0.25) for b in (3.0, 5.0, 8.0)]
+)
 
-def scene(a, R, b, h, formulation, t_end):
+
+def scene(a, R, b, h, formulation, t_end, L=None):
     return Scene(
-        domain=Domain(R=R, h=h),
+        domain=Domain(R=R, L=L, h=h),
         model=Model(a=a, b=b, formulation=formulation),
         initial=Initial(mean=0.0, amplitude=0.05, seed=1),
         time=Time(dt=0.01, t_end=t_end, adaptive=True, dt_max=1e3),
@@ -81,14 +99,15 @@ def run(sc):
     return out
 
 
-def measure(a, R, b, h, t_end):
-    sc = scene(a, R, b, h, "auto", t_end)
+def measure(a, R, b, h, t_end, L=None):
+    sc = scene(a, R, b, h, "auto", t_end, L)
     pick = choose_formulation(sc).name
     est = estimate_saturation(sc).log10_gap
-    psi = run(scene(a, R, b, h, "artanh", t_end))
-    ent = run(scene(a, R, b, h, "entropy", t_end))
+    psi = run(scene(a, R, b, h, "artanh", t_end, L))
+    ent = run(scene(a, R, b, h, "entropy", t_end, L))
     ratio = (ent[3] / max(ent[2], 1)) / (psi[3] / max(psi[2], 1)) if psi[0] == "ran" else math.nan
-    return {
+    row = {} if L is None else {"L": L}
+    return row | {
         "a": a,
         "R": R,
         "b": b,
@@ -113,13 +132,14 @@ def main(argv=None):
     p.add_argument("--t-end", type=float, default=2e4)
     p.add_argument("--csv", default=None)
     p.add_argument("--case", nargs=4, type=float, action="append", metavar=("a", "R", "b", "h"))
+    p.add_argument("--L", type=float, default=None, help="2D drums of this axial length")
     args = p.parse_args(argv)
-    cases = [tuple(c) for c in args.case] if args.case else GRID
+    cases = [tuple(c) for c in args.case] if args.case else (GRID if args.L is None else GRID_2D)
     rows = []
     writer = None
     fh = open(args.csv, "w", newline="") if args.csv else None
     for c in cases:
-        row = measure(*c, args.t_end)
+        row = measure(*c, args.t_end, args.L)
         rows.append(row)
         print(" ".join(f"{k}={v}" for k, v in row.items()), file=sys.stderr, flush=True)
         if fh is not None:

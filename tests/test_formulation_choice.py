@@ -23,9 +23,9 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 import extremes  # noqa: E402
 
 
-def scene(a=0.03, R=4.0, b=0.9, h=0.1, formulation="auto", **kw):
+def scene(a=0.03, R=4.0, b=0.9, h=0.1, formulation="auto", L=None, **kw):
     return Scene(
-        domain=Domain(R=R, h=h),
+        domain=Domain(R=R, L=L, h=h),
         model=Model(a=a, b=b, formulation=formulation),
         initial=kw.pop("initial", Initial(seed=1)),
         time=Time(**{"dt": 0.01, "t_end": 1.0, **kw}),
@@ -44,10 +44,17 @@ def test_the_papers_scenes_keep_the_psi_form(path):
     assert choice.name == "artanh", choice.reason
 
 
+# stress cases that held in the ψ form but are solved in the entropy form since the 2D
+# limit (PSI_FORM_2D_SHIFT): 2D-b3's estimate, −2.83 at h = 0.25, is that at which the
+# 2D ψ form stopped for a = 0.03, R = 8.5 (docs/data/formulation_rule_2d.csv)
+MOVED_TO_ENTROPY = {"2D-b3"}
+
+
 def test_every_case_the_psi_form_held_keeps_it():
     """The stress suite's cases that held in the ψ form (before "auto") are still
     solved in it, so their numbers do not change; the three that pin "artanh" are
-    those "auto" would now solve in the entropy form (or the ψ form's mesh limit)."""
+    those "auto" would now solve in the entropy form (or the ψ form's mesh limit), and
+    ``MOVED_TO_ENTROPY`` those the 2D limit moved."""
     for case in extremes.CASES:
         try:
             sc = case.scene()
@@ -55,7 +62,8 @@ def test_every_case_the_psi_form_held_keeps_it():
             continue
         if case.model.get("formulation"):
             continue
-        assert choose_formulation(sc).name == "artanh", case.name
+        expected = "entropy" if case.name in MOVED_TO_ENTROPY else "artanh"
+        assert choose_formulation(sc).name == expected, case.name
 
 
 @pytest.mark.parametrize("a, R", [(0.5, 4.0), (1.0, 4.0), (0.03, 16.0), (0.03, 32.0), (0.03, 64.0)])
@@ -78,18 +86,30 @@ def test_the_estimate_follows_mean_and_units():
     assert estimate_saturation(physical).W == pytest.approx(estimate_saturation(dimless).W)
 
 
-def test_the_rule_agrees_with_its_measurement():
-    """docs/data/formulation_rule.csv (benchmarks/formulation_rule.py): wherever the ψ
-    form stopped, "auto" takes the entropy form; the estimate in the table is the
-    rule's (the table was made with this code)."""
+@pytest.mark.parametrize(
+    "table, cases, stops",
+    [
+        ("formulation_rule.csv", 50, 10),
+        ("formulation_rule_2d.csv", 40, 15),
+        ("formulation_rule_2d_L32.csv", 10, 4),
+    ],
+    ids=["1d", "2d", "2d-L32"],
+)
+def test_the_rule_agrees_with_its_measurement(table, cases, stops):
+    """docs/data/formulation_rule.csv, formulation_rule_2d.csv and _2d_L32.csv
+    (benchmarks/formulation_rule.py, with ``--L 8`` and ``--L 32``): wherever the ψ form
+    stopped, "auto" takes the entropy form; the estimate in the table is the rule's
+    (the table was made with this code)."""
     import csv
 
-    with open(REPO / "docs" / "data" / "formulation_rule.csv") as fh:
+    with open(REPO / "docs" / "data" / table) as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) > 50
+    assert len(rows) >= cases
     stopped = 0
     for r in rows:
-        sc = scene(a=float(r["a"]), R=float(r["R"]), b=float(r["b"]), h=float(r["h"]))
+        # the 2D table's drums (its L column) get the same radial estimate, own h
+        L = float(r["L"]) if r.get("L") else None
+        sc = scene(a=float(r["a"]), R=float(r["R"]), b=float(r["b"]), h=float(r["h"]), L=L)
         choice = choose_formulation(sc)
         assert choice.name == r["auto_picks"]
         assert estimate_saturation(sc).log10_gap == pytest.approx(
@@ -99,7 +119,7 @@ def test_the_rule_agrees_with_its_measurement():
             stopped += 1
             assert choice.name == "entropy", r
         assert r["entropy_status"] == "ran", r
-    assert stopped > 10
+    assert stopped >= stops
 
 
 def test_the_estimate_against_the_steady_state(comm):

@@ -29,14 +29,19 @@ The rule: the ψ form when the estimate's log10(1 − |ψ|) is at least
 
     T(h) = −3 + 2 log10(max(h/p, 0.25) / 0.25)      (h the mesh size, p the degree),
 
-the entropy form otherwise.  Measured (benchmarks/formulation_rule.py, 1D, from noise
-to t = 2·10⁴; the table in docs/stability.md, "Choosing the formulation"): the ψ form
-stopped ("ψ reached ±1 to double precision") for estimates at or below −6.6 (h = 0.05),
-−4.8 (h = 0.1), −4.0 (h = 0.2; none at h = 0.25 down to −4.0), −3.1 (h = 0.5) and
-−2.2 (h = 1 and 2) — a mesh that under-resolves the saturated interfaces overshoots
-towards ±1 in ψ, hence the coarse-mesh term — and T stays at least 0.4 decades above
-each of those.  Below −3 the entropy form took fewer steps and was about as fast or
-faster; above it the ψ form was up to 2× faster.  The choice is made once, recorded in
+raised by 0.6 decades on 2D drums, the entropy form otherwise.  Measured
+(benchmarks/formulation_rule.py, 1D, from noise to t = 2·10⁴; the table in
+docs/stability.md, "Choosing the formulation"): the ψ form stopped ("ψ reached ±1 to
+double precision") for estimates at or below −6.6 (h = 0.05), −4.8 (h = 0.1), −4.0
+(h = 0.2; none at h = 0.25 down to −4.0), −3.1 (h = 0.5) and −2.2 (h = 1 and 2) — a
+mesh that under-resolves the saturated interfaces overshoots towards ±1 in ψ, hence
+the coarse-mesh term — and T stays at least 0.4 decades above each of those.  Below −3
+the entropy form took fewer steps and was about as fast or faster; above it the ψ form
+was up to 2× faster.  2D drums stop earlier (the same cases periodic over L = 8 and 32,
+h = 0.25 and 0.5; docs/data/formulation_rule_2d.csv, _2d_L32.csv): the ψ form stopped
+at estimates up to −2.83 at h = 0.25 (a = 0.03, R = 8.5, at t ≈ 30, where the 1D limit
+−3 would have taken it) and −2.57 at h = 0.5; T + 0.6 (−2.4 and −1.8) lies 0.43 and
+0.77 decades above them.  The choice is made once, recorded in
 the run folder (run.json, the checkpoint) and kept by a restart.
 """
 
@@ -53,6 +58,8 @@ PSI_FORM_MIN_LOG10_GAP = -3.0
 PSI_FORM_FINE_SPACING = 0.25
 # ... this many decades per decade of node spacing
 PSI_FORM_COARSE_SLOPE = 2.0
+# ... and on 2D drums higher by this many decades (measured: the 2D ψ form stops earlier)
+PSI_FORM_2D_SHIFT = 0.6
 # points of the radial interval the estimate is evaluated at
 _POINTS = 4001
 
@@ -147,11 +154,15 @@ def estimate_saturation(scene) -> SaturationEstimate:
     return SaturationEstimate(C, w_max, w_min)
 
 
-def psi_form_limit(h: float, degree: int = 1) -> float:
-    """T(h): the least estimated log10(1 − |ψ|) the ψ form is used for."""
+def psi_form_limit(h: float, degree: int = 1, dim: int = 1) -> float:
+    """T(h): the least estimated log10(1 − |ψ|) the ψ form is used for (``dim`` 2: the
+    2D drums' limit, ``PSI_FORM_2D_SHIFT`` decades higher)."""
     spacing = max(h / degree, PSI_FORM_FINE_SPACING)
-    return PSI_FORM_MIN_LOG10_GAP + PSI_FORM_COARSE_SLOPE * math.log10(
-        spacing / PSI_FORM_FINE_SPACING
+    shift = PSI_FORM_2D_SHIFT if dim == 2 else 0.0
+    return (
+        PSI_FORM_MIN_LOG10_GAP
+        + PSI_FORM_COARSE_SLOPE * math.log10(spacing / PSI_FORM_FINE_SPACING)
+        + shift
     )
 
 
@@ -198,7 +209,7 @@ def _saturation(scene) -> tuple[bool, SaturationEstimate, float]:
     """(whether the estimate lies below the ψ form's limit, the estimate, the limit)."""
     scene = scene.dimensionless()
     est = estimate_saturation(scene)
-    limit = psi_form_limit(scene.domain.h, scene.domain.degree)
+    limit = psi_form_limit(scene.domain.h, scene.domain.degree, scene.domain.dim)
     return est.log10_gap < limit, est, limit
 
 
