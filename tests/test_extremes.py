@@ -403,6 +403,7 @@ def test_bdf2_guard_carries_r64_past_its_failure(comm):
 
 
 @pytest.mark.extreme
+@pytest.mark.slow  # make test-extremes; make test keeps the harder 2560 × 4 strip below
 @pytest.mark.mpi
 def test_r32_strip_from_the_radial_state_does_not_crawl(comm):
     """Issue 15's R = 32 2D start, on a strip (1280 × 4 triangles, h_x = 0.05, h_y = 1):
