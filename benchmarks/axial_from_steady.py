@@ -44,19 +44,18 @@ import numpy as np
 MODES = 8
 
 
-def predicted(scene, ks, comm, h_y):
+def predicted(scene, ks, comm):
     """λ₀ and σ_max at ks on the scene's radial mesh (its cells across), and whether the
     pencil is lumped.  Lumped (the 2D run's own mass, :class:`RadialStability`'s
     default on P1 triangles where the scene saturates): σ at the discrete axial
-    wavenumber k_h = 2 sin(k h_y/2)/h_y of the run's axial spacing ``h_y``, which makes
-    it the 2D run's rate itself (fem_drum.stability.spectrum)."""
-    from fem_drum.stability import RadialStability, axial_wavenumber
+    wavenumber k_h = 2 sin(k h_y/2)/h_y of the run's axial spacing
+    (:meth:`RadialStability.run_wavenumber`), which makes it the 2D run's rate itself."""
+    from fem_drum.stability import RadialStability
 
     st = RadialStability(scene, comm)
     st.steady_state()
     lam0 = st.lambda0()
-    kk = [axial_wavenumber(k, h_y) if st.lumped else k for k in ks]
-    sig = np.array([st.sigma_max(k) for k in kk])
+    sig = np.array([st.sigma_max(st.run_wavenumber(k)) for k in ks])
     lumped = st.lumped
     st.destroy()
     return lam0, sig, lumped
@@ -213,7 +212,7 @@ def run(args):
         if not args.no_spectrum:
             pairs = [("run", nx)] + ([("fine", args.refine * nx)] if args.refine > 1 else [])
             for label, n in pairs:
-                lam0, sig, lumped = predicted(scene_of(args, nx=n), ks, MPI.COMM_SELF, h_y)
+                lam0, sig, lumped = predicted(scene_of(args, nx=n), ks, MPI.COMM_SELF)
                 meta[label] = {
                     "nx": n,
                     "h_x": 2 * args.R / n,

@@ -12,7 +12,7 @@ from mpi4py import MPI
 
 from fem_drum.log import get_logger
 from fem_drum.scene import Scene
-from fem_drum.stability.spectrum import REGIMES, RadialStability, axial_wavenumber
+from fem_drum.stability.spectrum import REGIMES, RadialStability
 from fem_drum.stability.steady import SteadyStateError
 
 _log = get_logger("stability.diagrams")
@@ -163,11 +163,8 @@ def periodic_modes(problem: RadialStability, L: float, k_cut: float) -> dict:
     n_max = max(1, int(math.floor(k_cut * L / (2 * math.pi))) + 1)
     n = np.arange(1, n_max + 1)
     k = 2 * math.pi * n / L
-    domain = problem.scene.domain
-    k_h = k
-    if problem.lumped and domain.L is not None and math.isclose(L, domain.L):
-        h_y = domain.L / domain.cells()[1]
-        k_h = np.array([axial_wavenumber(kk, h_y) for kk in k])
+    own = problem.scene.domain.L is not None and math.isclose(L, problem.scene.domain.L)
+    k_h = np.array([problem.run_wavenumber(kk) for kk in k]) if own else k
     sigma = np.array([problem.sigma_max(kk) for kk in k_h])
     return {"n": n, "k": k, "k_h": k_h, "sigma": sigma}
 

@@ -256,11 +256,6 @@ class RadialStability(SteadySolver):
         self._fpp_expr = fem.Expression(self.fpp, X)
         self._M_expr = fem.Expression(M, X)
 
-    def _per_rule(self, integrals: list) -> list:
-        """The integrals [Gauss rule, zeroth-order rule] as the forms to assemble: two
-        where the mass is lumped (one form per quadrature rule), else their sum."""
-        return integrals if self.lumped else [sum(integrals[1:], integrals[0])]
-
     def _assemble_pencil(self, A, B, a_forms, b_form, scale_rows: bool):
         """A, B ← the forms at the current state (``a_forms`` a list, summed); in the
         entropy variable the v rows of both scaled by ∫φᵢ/∫ S φᵢ (``scale_rows``)."""
@@ -389,6 +384,15 @@ class RadialStability(SteadySolver):
         raise EigenSolveError(
             f"no rightmost rate below the shift {shift:g} in {CASCADE_STAGES} stages (k = {k:g})"
         )
+
+    def run_wavenumber(self, k: float) -> float:
+        """The wavenumber at which σ is the scene's 2D run's own rate of cos(k y): k_h of
+        the run's axial spacing where the pencil is lumped (the module docstring), else
+        k itself."""
+        d = self.scene.domain
+        if self.lumped and d.L is not None:
+            return axial_wavenumber(k, d.L / d.cells()[1])
+        return k
 
     def sigma_max(self, k: float) -> float:
         """The rightmost growth rate at k > 0."""

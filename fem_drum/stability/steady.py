@@ -218,6 +218,11 @@ class SteadySolver:
         self._ones.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self._dmass = None  # the constraint row is the μ column (∫ψ is linear)
 
+    def _per_rule(self, integrals: list) -> list:
+        """The integrals [Gauss rule, zeroth-order rule] as the forms to assemble: two
+        where the mass is lumped (one form per quadrature rule), else their sum."""
+        return integrals if self.lumped else [sum(integrals[1:], integrals[0])]
+
     def _steady_forms_w(self):
         """The steady equations in w (the entropy formulation's constitutive equation
         with ∇μ = 0) and the constraint ∫ tanh w (exact cell means for 1D P1), whose
@@ -225,9 +230,9 @@ class SteadySolver:
         z = ufl.TestFunction(self.V)
         w, x, dx, dxm, form = self.u, self.x, self.dx, self.dxm, self.formulation
         # one form per quadrature rule (DOLFINx 0.9: fem_drum.solver.assembly)
-        Fs = [ufl.inner(form.gradient_psi(w), ufl.grad(z)) * dx, form.mu_source(w, x) * z * dxm]
-        if not self.lumped:
-            Fs = [sum(Fs[1:], Fs[0])]
+        Fs = self._per_rule(
+            [ufl.inner(form.gradient_psi(w), ufl.grad(z)) * dx, form.mu_source(w, x) * z * dxm]
+        )
         self._F = [fem.form(F) for F in Fs]
         self._J = [fem.form(ufl.derivative(F, w, ufl.TrialFunction(self.V))) for F in Fs]
         # two constraints: the time stepper's (∫ tanh w by the residual's Gauss rule, or
