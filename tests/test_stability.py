@@ -346,6 +346,36 @@ def test_lumped_pencil_is_the_2d_lumped_runs_own_rate(comm):
     assert abs(rates["k"] / sigma - 1) > 100 * 1e-5
 
 
+def test_stability_table_names_k_h_only_where_it_lists_the_periodic_modes():
+    """`fem-drum stability` on a lumped pencil: the table says the mass is lumped, and
+    that the periodic modes are taken at k_h only when it lists them (a periodic drum
+    with bands), each row's σ the pencil's at that k_h."""
+    from fem_drum.stability import axial_wavenumber
+    from fem_drum.stability.summary import report
+
+    L, ny = 8.0, 8
+    scene = Scene(
+        domain=Domain(R=R, L=L, nx=40, ny=ny),
+        model=Model(a=0.03, b=B),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+    p = RadialStability(scene, MPI.COMM_SELF, unknown="w", lumped=True)
+    p.steady_state()
+    d = p.dispersion(points=4)
+    assert d.k_cut > 0  # bands at R = 4, a = 0.03
+    with_modes, without = report(p, d, L), report(p, d, None)
+    mass = [line for line in with_modes if line.startswith("mass")]
+    assert len(mass) == 1 and "k_h" in mass[0]
+    assert [line for line in without if line.startswith("mass")] == [mass[0].split(";")[0]]
+    assert not any("k_h" in line for line in without)
+    head = with_modes.index("   n          k        k_h      σ(k_h)")
+    n, k, kh, sigma = with_modes[head + 1].split()
+    assert float(kh) == pytest.approx(axial_wavenumber(float(k), L / ny), rel=1e-5)
+    k_1 = axial_wavenumber(2 * math.pi / L, L / ny)
+    assert int(n) == 1 and float(sigma) == pytest.approx(p.sigma_max(k_1), rel=1e-5)
+    p.destroy()
+
+
 @pytest.mark.mpi
 def test_papers_claims_and_the_critical_drives(comm):
     """The paper: a = 0.03, b = 0.9, R = 4 forms axial bands; a = 0.1 stays radial only.

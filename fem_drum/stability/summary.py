@@ -21,10 +21,11 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
         f"ψ_s(0) = {np.interp(0.0, x, psi):+.6f}, ψ_s(±R) = {psi[0]:+.6f} / {psi[-1]:+.6f}, "
         f"{problem.state.iterations} Newton iterations",
     ]
+    lists_modes = L is not None and d.k_cut > 0
     if problem.lumped:
         lines.append(
-            "mass              lumped (vertex rule), as the scene's 2D time stepper; "
-            "periodic modes at its k_h = 2 sin(k h_y/2)/h_y"
+            "mass              lumped (vertex rule), as the scene's 2D time stepper"
+            + ("; periodic modes at its k_h = 2 sin(k h_y/2)/h_y" if lists_modes else "")
         )
     if d.unknown == "w" and d.unknown_s is not None:  # saturated cores: ψ_s rounds to ±1
         from fem_drum.formulations.entropy import log10_gap_of_w
@@ -50,7 +51,7 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
             f"σ* = {d.sigma_star:.6g} (e-folding time {1 / d.sigma_star:.4g})"
         )
     lines.append(f"regime            {d.regime}")
-    if L is not None and d.k_cut > 0:
+    if lists_modes:
         modes = periodic_modes(problem, L, d.k_cut)
         best = int(modes["n"][np.argmax(modes["sigma"])])
         lines.append(
