@@ -53,7 +53,7 @@ def base_scene(R: float, a: float, h: float) -> Scene:
     )
 
 
-def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None):
+def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None, placements=3):
     """One resolved point per (R, a), a ascending per R, each starting from its
     neighbour's state (the first R's first from ``guess``, (x, w), if given; each further
     R's from scratch).  ``h0``: the first mesh (default :func:`start_mesh`).  Where
@@ -83,6 +83,7 @@ def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None)
                     max_cells=max_cells,
                     points=points,
                     guess=first_guess,
+                    placements=placements,
                 )
 
             try:
@@ -126,6 +127,7 @@ def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None)
                     "cells": round(2 * R / r.h),
                     "lambda0": d.lambda0,
                     "lambda0_coarser": r.lambda0[-2] if len(r.lambda0) > 1 else np.nan,
+                    "lambda0_spread": r.spread if r.lambda0_placed else np.nan,
                     "k_cut": d.k_cut,
                     "k_star": d.k_star,
                     "wavelength": d.wavelength,
@@ -184,9 +186,10 @@ def missing(R, a, seconds, name="no steady state found"):
     whose eigen solve did not converge."""
     nan = float("nan")
     row = dict.fromkeys(
-        ["h", "cells", "lambda0", "lambda0_coarser", "k_cut", "k_star", "wavelength"], nan
+        ["h", "cells", "lambda0", "lambda0_coarser", "lambda0_spread", "k_cut", "k_star"], nan
     )
-    row.update(dict.fromkeys(["sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"], nan))
+    more = ["wavelength", "sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"]
+    row.update(dict.fromkeys(more, nan))
     index = REGIMES.index(name) if name in REGIMES else -1
     row.update(R=R, a=a, regime=index, regime_name=name, resolved=0)
     row["seconds"] = seconds
@@ -343,6 +346,12 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--tol", type=float, default=0.05, help="relative change of λ₀")
     parser.add_argument("--max-cells", type=int, default=1 << 14)
     parser.add_argument("--points", type=int, default=12, help="wavenumbers sampled")
+    parser.add_argument(
+        "--placements",
+        type=int,
+        default=3,
+        help="meshes of 1, 2, … more cells on which λ₀ must agree too (0: halving alone)",
+    )
     parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
     parser.add_argument("--R", type=float, nargs="+", help="drum radii (default 2 … 64)")
     parser.add_argument("--cells", nargs="+", metavar="R:a", help="only these cells, no lines")
@@ -370,6 +379,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     if args.R:
         R_values = args.R
         line_R = [R for R in line_R if R <= max(args.R)]
+    pl = args.placements
+    if pl < 0:
+        raise SystemExit(f"--placements = {pl}: must be ≥ 0")
     if args.computed:
         rows = read_rows(Path(args.computed))
     elif args.cells:
@@ -379,10 +391,12 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             xw = np.loadtxt(args.guess, delimiter=",", ndmin=2)
             guess = (xw[:, 0], xw[:, 1])
         for R, a_list in parse_cells(args.cells).items():  # the guess: the first R's
-            rows += sweep([R], a_list, comm, args.tol, args.max_cells, args.points, args.h0, guess)
+            rows += sweep(
+                [R], a_list, comm, args.tol, args.max_cells, args.points, args.h0, guess, pl
+            )
             guess = None
     else:
-        rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points)
+        rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points, placements=pl)
     # the computed rows first, before anything that could fail
     keys0 = [k for k in rows[0] if k != "regime_name"]
     write_columns(out / "phase_aR_computed.csv", {k: [r[k] for r in rows] for k in keys0}, comm)
@@ -391,7 +405,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
             line = []
             for R in line_R:
-                line += sweep([R], [a_of(R)], comm, args.tol, args.max_cells, args.points)
+                line += sweep(
+                    [R], [a_of(R)], comm, args.tol, args.max_cells, args.points, placements=pl
+                )
             lines[label] = line
     wl = [dict(r, line=label) for label, line in lines.items() for r in line]
     data = Path(args.data)
@@ -413,12 +429,14 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             write_columns(data / "wavelength.csv", wl_cols, comm)
     if comm.rank == 0:
         keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
+        keys += ["lambda0_spread"]
         keys += ["wavelength", "sigma_star", "mu", "w_centre", "max_jump_w", "seconds"]
         fmt = {
             "h": "{:.4g}",
             "resolved": "{:.0f}",
             "lambda0": "{:+.4g}",
             "lambda0_coarser": "{:+.4g}",
+            "lambda0_spread": "{:.3g}",
             "wavelength": "{:.4g}",
             "sigma_star": "{:.3g}",
             "mu": "{:.6g}",

@@ -498,3 +498,26 @@ def test_tanh_has_a_finite_derivative_for_any_w():
             assert np.array_equal(got, ref)
         val = fem.assemble_scalar(fem.form(entropy.tanh(w) * dx)) / 0.0125
         assert val == math.tanh(value)
+
+
+def test_resolution_needs_every_node_placement_to_agree():
+    """``resolved_point``: halving h keeps the coarser mesh's nodes, so two halvings can
+    agree on a λ₀ that a mesh of one more cell does not have.  R = 32, a = 0.03: on
+    1280 and 2560 cells λ₀ = −0.60 and −0.29 (within tol = 0.5, both "bands"), but on
+    2561 … 2563 cells it is positive (+0.34 … +0.39; docs/stability.md).  With the
+    placements the point is not resolved on 2560 cells, where the halving test alone
+    stops (``placements = 0``).  A mild drum (R = 4), whose interface spans many
+    cells, passes both."""
+    from fem_drum.stability.diagrams import resolved_point
+
+    comm = MPI.COMM_SELF
+    sc = scene(a=0.03, R=32.0, h=0.05)
+    placed = resolved_point(sc, 0.03, B, 0.05, comm, tol=0.5, max_cells=2560, points=4)
+    coarse, fine = placed.lambda0
+    assert placed.h == 0.025 and fine < 0 and coarse < 0 and abs(fine - coarse) < 0.5
+    # the halving test alone would stop here, resolved; the placements say no
+    assert not placed.converged and len(placed.lambda0_placed) == 3
+    assert max(placed.lambda0_placed) > 0 > fine  # the sign flips
+    assert placed.spread > 0.5
+    mild = resolved_point(scene(a=0.03, R=4.0), 0.03, B, 0.1, comm, tol=0.05, points=4)
+    assert mild.converged and len(mild.lambda0_placed) == 3 and mild.spread < 0.05

@@ -183,6 +183,28 @@ class ResolvedPoint:
     dispersion: object  # the Dispersion on the last mesh
     mu: float
     w_centre: float  # w_s(0) (ψ_s(0) = tanh of it)
+    # λ₀ on the last mesh's cell count + 1, + 2, + 3 (``placements``; empty if not tried)
+    lambda0_placed: list = dataclasses.field(default_factory=list)
+
+    @property
+    def spread(self) -> float:
+        """max − min of λ₀ over the node placements tried on the last mesh (0 if none)."""
+        values = [self.lambda0[-1], *self.lambda0_placed]
+        return max(values) - min(values)
+
+
+def _lambda0_on(scene: Scene, a: float, b: float, cells: int, comm, guess) -> float:
+    """λ₀ of the steady state on a uniform radial mesh of ``cells`` cells, Newton from
+    ``guess`` ((x, w) of the state on a nearby mesh)."""
+    dom = dataclasses.replace(scene.domain, h=None, nx=cells)
+    prob = RadialStability(dataclasses.replace(scene, domain=dom), comm, unknown="w")
+    try:
+        prob.set_parameters(a=a, b=b)
+        xs = prob.V.tabulate_dof_coordinates()[:, 0]
+        prob.steady_state(guess_unknown=np.interp(xs, *guess))
+        return prob.lambda0()
+    finally:
+        prob.destroy()
 
 
 def resolved_point(
@@ -195,13 +217,23 @@ def resolved_point(
     max_cells: int = 1 << 16,
     points: int = 12,
     guess=None,
+    placements: int = 3,
 ) -> ResolvedPoint:
     """The steady state in w and its axial spectrum at (a, b) on the scene's drum, the
     uniform radial mesh halved from h0 until λ₀ changes by less than ``tol``·max(1, |λ₀|)
     between two meshes, with the same sign (at a saturated core's edge w_s jumps
     within a cell and the P1 pencil has spurious modes there, localised at the jump,
     until h is small enough: at a = 0.03, R = 32 h ≤ 0.00625, docs/stability.md), or
-    ``max_cells`` is reached (``converged = False``).  ``guess``: (x, w) of a nearby state."""
+    ``max_cells`` is reached (``converged = False``).  ``guess``: (x, w) of a nearby state.
+
+    Halving keeps every node of the coarser mesh, so it cannot see how λ₀ depends on
+    where the core's rise of w falls among the nodes; that error can be far larger
+    (R = 32, a = 0.03: λ₀ = −0.29 on 2560 cells, +0.34 … +0.39 on 2561 … 2563).  So
+    once two halvings agree, λ₀ is also computed on ``placements`` meshes of one,
+    two, … more cells (nearly the same h, the nodes near x = ±R/2 moved by fractions
+    of a cell), and the point is resolved only if all of them agree to ``tol`` with
+    the same sign (``lambda0_placed``, ``spread``); else halving goes on.
+    ``placements = 0``: the halving test alone."""
     R = scene.domain.R
     h, lams = h0, []
     while True:
@@ -217,11 +249,20 @@ def resolved_point(
             f"a = {a:g}, R = {R:g}, h = {h:g}: λ₀ = {lams[-1]:+.6g}, "
             f"{state.iterations} Newton iterations"
         )
-        done = (
-            len(lams) > 1
-            and abs(lams[-1] - lams[-2]) < tol * max(1.0, abs(lams[-1]))
-            and (lams[-1] < 0) == (lams[-2] < 0)
-        )
+
+        def agree(values):
+            return max(values) - min(values) < tol * max(1.0, abs(lams[-1])) and (
+                len({v < 0 for v in values}) == 1
+            )
+
+        done = len(lams) > 1 and agree(lams[-2:])
+        placed = []
+        if done and placements:
+            placed = [
+                _lambda0_on(scene, a, b, cells + j, comm, guess) for j in range(1, placements + 1)
+            ]
+            _log.info(f"a = {a:g}, R = {R:g}: λ₀ on {cells} + 1 … {placements} cells: {placed}")
+            done = agree([lams[-1], *placed])
         if done or 2 * cells > max_cells:
             d = prob.dispersion(points=points)
             prob.destroy()
@@ -234,6 +275,7 @@ def resolved_point(
                 dispersion=d,
                 mu=state.mu,
                 w_centre=float(np.interp(0.0, *guess)),
+                lambda0_placed=placed,
             )
         prob.destroy()
         h /= 2
