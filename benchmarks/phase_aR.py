@@ -17,7 +17,8 @@ Writes into ``--out``: phase_aR.csv, phase_aR.md (the table of docs/stability.md
 the grid of regimes phase_aR_grid.md), wavelength.csv, wavelength.md,
 phase_diagram_aR.png and wavelength_R.png (also copied to docs/figures/ with
 ``--figures``).  ``--cells R:a …`` computes only those cells (each R's cells in
-ascending a, each from the last state), without the λ* lines; ``--merge`` puts the
+ascending a, each from the last state), without the λ* lines; ``--lines`` only the
+lines, the grid taken from the stored table; ``--merge`` puts the
 computed rows (and lines) into the stored tables ``--data`` (default
 docs/data/phase_aR.csv and docs/data/wavelength.csv), replacing the rows of the same
 (R, a), and writes the tables and figures of the merged data.
@@ -355,6 +356,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
     parser.add_argument("--R", type=float, nargs="+", help="drum radii (default 2 … 64)")
     parser.add_argument("--cells", nargs="+", metavar="R:a", help="only these cells, no lines")
+    parser.add_argument(
+        "--lines", action="store_true", help="only the λ* lines (the grid: the stored --data one)"
+    )
     parser.add_argument("--merge", action="store_true", help="merge into the --data tables")
     parser.add_argument("--data", default=str(REPO / "docs/data"), help="stored tables")
     parser.add_argument("--h0", type=float, default=None, help="the first mesh of --cells")
@@ -382,8 +386,12 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     pl = args.placements
     if pl < 0:
         raise SystemExit(f"--placements = {pl}: must be ≥ 0")
+    if args.lines and (args.cells or args.computed):
+        raise SystemExit("--lines computes the λ* lines alone: not with --cells or --computed")
     if args.computed:
         rows = read_rows(Path(args.computed))
+    elif args.lines:
+        rows = read_rows(Path(args.data) / "phase_aR.csv")
     elif args.cells:
         rows = []
         guess = None
@@ -401,7 +409,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     keys0 = [k for k in rows[0] if k != "regime_name"]
     write_columns(out / "phase_aR_computed.csv", {k: [r[k] for r in rows] for k in keys0}, comm)
     lines = {}
-    if not (args.cells or args.computed):
+    if not (args.cells or args.computed):  # the full sweep, or --lines
         for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
             line = []
             for R in line_R:
