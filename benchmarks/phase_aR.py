@@ -371,6 +371,10 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         help="take the cells from this phase_aR_computed.csv instead of computing them",
     )
     args = parser.parse_args(argv)
+    if args.lines and (args.cells or args.computed):
+        raise SystemExit("--lines computes the λ* lines alone: not with --cells or --computed")
+    if args.placements < 0:
+        raise SystemExit(f"--placements = {args.placements}: must be ≥ 0")
     out = prepare_folder(args.out, comm)
     start = time.perf_counter()
     if args.short:
@@ -384,10 +388,6 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         R_values = args.R
         line_R = [R for R in line_R if R <= max(args.R)]
     pl = args.placements
-    if pl < 0:
-        raise SystemExit(f"--placements = {pl}: must be ≥ 0")
-    if args.lines and (args.cells or args.computed):
-        raise SystemExit("--lines computes the λ* lines alone: not with --cells or --computed")
     if args.computed:
         rows = read_rows(Path(args.computed))
     elif args.lines:

@@ -169,3 +169,29 @@ def test_steady_walk_lands_on_the_continuation_state(tmp_path):
     p.destroy()
     assert np.allclose(x, xs)
     assert np.max(np.abs(w - ws)) < 1e-8 * np.max(np.abs(ws))
+
+
+def test_phase_aR_lines_alone_keep_the_stored_grid(tmp_path):
+    """``phase_aR.py --lines --short --merge``: the λ* lines (R = 2, 4, 8) are computed
+    and stored, the grid is the stored one untouched; ``--lines`` with ``--cells`` is
+    refused before anything is computed."""
+    import shutil
+
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(REPO / "docs" / "data" / "phase_aR.csv", data)
+    script = [sys.executable, str(REPO / "benchmarks" / "phase_aR.py")]
+    run = dict(cwd=REPO, capture_output=True, text=True)
+    args = ["--lines", "--short", "--merge", "--data", str(data), "--out", str(tmp_path / "o")]
+    subprocess.run(script + args, check=True, **run)
+    assert (data / "phase_aR.csv").read_text() == (REPO / "docs/data/phase_aR.csv").read_text()
+    with open(data / "wavelength.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["line"], float(r["R"])) for r in rows] == [
+        (line, R) for line in ("a = 0.03", "a R² = 0.48") for R in (2.0, 4.0, 8.0)
+    ]
+    # R = 4, a = 0.03 lies on both lines: the same cell, bands with λ* ≈ 23 (README)
+    at4 = [float(r["wavelength"]) for r in rows if float(r["R"]) == 4.0]
+    assert at4[0] == at4[1] and 20 < at4[0] < 26
+    bad = subprocess.run(script + args + ["--cells", "2:0.1"], **run)
+    assert bad.returncode != 0 and "--lines" in bad.stderr
