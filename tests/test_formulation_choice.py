@@ -93,11 +93,12 @@ def test_the_estimate_follows_mean_and_units():
         ("formulation_rule_2d.csv", 40, 15),
         ("formulation_rule_2d_L32.csv", 10, 4),
         ("formulation_rule_2d_h1.csv", 26, 7),
+        ("formulation_rule_2d_b.csv", 30, 17),
     ],
-    ids=["1d", "2d", "2d-L32", "2d-h1"],
+    ids=["1d", "2d", "2d-L32", "2d-h1", "2d-b"],
 )
 def test_the_rule_agrees_with_its_measurement(table, cases, stops):
-    """docs/data/formulation_rule.csv, formulation_rule_2d.csv, _2d_L32.csv and _2d_h1.csv
+    """docs/data/formulation_rule.csv and the 2D tables formulation_rule_2d*.csv
     (benchmarks/formulation_rule.py, with ``--L 8`` and ``--L 32``): wherever the ψ form
     stopped, "auto" takes the entropy form; the estimate in the table is the rule's
     (the table was made with this code)."""
