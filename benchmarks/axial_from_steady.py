@@ -207,7 +207,10 @@ def run(args):
     ks = 2 * np.pi * np.arange(1, MODES + 1) / args.L
     h_y = args.L / scene.domain.cells()[1]
     meta_path = out / "prediction.json"
-    if comm.rank == 0 and not (args.restart and meta_path.exists()):
+    # every rank computes the (1D, cheap) prediction on COMM_SELF, rank 0 writes it: done
+    # on rank 0 alone, 2-rank runs hung at exit after their last step (the cause not
+    # traced; tests/test_benchmarks.py::test_axial_from_steady_exits_on_two_ranks)
+    if not (args.restart and meta_path.exists()):
         meta = {"R": args.R, "L": args.L, "a": args.a, "b": args.b, "k": ks.tolist()}
         if not args.no_spectrum:
             pairs = [("run", nx)] + ([("fine", args.refine * nx)] if args.refine > 1 else [])
@@ -223,12 +226,14 @@ def run(args):
                 }
                 rates = ", ".join(f"{s:.3e}" for s in sig)
                 mass = "lumped, at k_h" if lumped else "consistent"
-                print(
-                    f"σ(k_n), n = 1…{MODES}, {label} radial mesh (nx = {n}, h_x = "
-                    f"{2 * args.R / n:g}; {mass}): λ₀ = {lam0:.5g}; {rates}",
-                    flush=True,
-                )
-        meta_path.write_text(json.dumps(meta, indent=1))
+                if comm.rank == 0:
+                    print(
+                        f"σ(k_n), n = 1…{MODES}, {label} radial mesh (nx = {n}, h_x = "
+                        f"{2 * args.R / n:g}; {mass}): λ₀ = {lam0:.5g}; {rates}",
+                        flush=True,
+                    )
+        if comm.rank == 0:
+            meta_path.write_text(json.dumps(meta, indent=1))
     comm.barrier()
     if args.predict_only:
         return

@@ -195,3 +195,28 @@ def test_phase_aR_lines_alone_keep_the_stored_grid(tmp_path):
     assert at4[0] == at4[1] and 20 < at4[0] < 26
     bad = subprocess.run(script + args + ["--cells", "2:0.1"], **run)
     assert bad.returncode != 0 and "--lines" in bad.stderr
+
+
+def test_axial_from_steady_exits_on_two_ranks(tmp_path):
+    """``mpirun -n 2 benchmarks/axial_from_steady.py`` with its σ(k) prediction: the run
+    finishes and the processes exit (with the prediction on rank 0 alone they hung at
+    exit, here after the last row), and the prediction is the serial run's."""
+    script = [sys.executable, str(REPO / "benchmarks" / "axial_from_steady.py")]
+    args = ["--R", "4", "--L", "4", "--nx", "32", "--ny", "4", "--t-end", "2", "--every", "1"]
+    out = {}
+    for ranks in (1, 2):
+        out[ranks] = tmp_path / f"n{ranks}"
+        cmd = (["mpirun", "-n", "2"] if ranks == 2 else []) + script + args
+        proc = subprocess.run(
+            cmd + ["--out", str(out[ranks])], cwd=REPO, capture_output=True, text=True, timeout=120
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        rows = (out[ranks] / "modes.csv").read_text().splitlines()
+        assert rows[-1].split(",")[0] == "2"  # the last output time reached
+    import json
+
+    one, two = (json.loads((out[r] / "prediction.json").read_text()) for r in (1, 2))
+    assert (
+        one["run"]["sigma"] == two["run"]["sigma"]
+        and one["run"]["lambda0"] == two["run"]["lambda0"]
+    )
