@@ -27,6 +27,7 @@ docs/data/phase_aR.csv and docs/data/wavelength.csv), replacing the rows of the 
 from __future__ import annotations
 
 import argparse
+import functools
 import shutil
 import time
 from pathlib import Path
@@ -54,14 +55,26 @@ def base_scene(R: float, a: float, h: float) -> Scene:
     )
 
 
-def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None, placements=3):
+def sweep(
+    R_values,
+    a_values,
+    comm,
+    tol,
+    max_cells,
+    points,
+    h0=None,
+    guess=None,
+    placements=3,
+    method="auto",
+):
     """One resolved point per (R, a), a ascending per R, each starting from its
     neighbour's state (the first R's first from ``guess``, (x, w), if given; each further
     R's from scratch).  ``h0``: the first mesh (default :func:`start_mesh`).  Where
     neither Newton from the guess nor the walk in a finds the state, the walk (or,
     with nothing to walk from, Newton with continuation) is tried again on h/2, h/4, …
     while the mesh has at most ``max_cells`` cells (R = 64, a = 0.3: found on
-    h = 0.003125, not on 0.0125)."""
+    h = 0.003125, not on 0.0125).  ``method``: how λ₀ is computed (``resolved_point``:
+    "auto" takes the saturated cores as walls where there are any)."""
     rows = []
     for i, R in enumerate(R_values):
         guess, a_prev = (guess if i == 0 else None), None
@@ -85,6 +98,7 @@ def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None,
                     points=points,
                     guess=first_guess,
                     placements=placements,
+                    method=method,
                 )
 
             try:
@@ -129,6 +143,9 @@ def sweep(R_values, a_values, comm, tol, max_cells, points, h0=None, guess=None,
                     "lambda0": d.lambda0,
                     "lambda0_coarser": r.lambda0[-2] if len(r.lambda0) > 1 else np.nan,
                     "lambda0_spread": r.spread if r.lambda0_placed else np.nan,
+                    "walls": float(r.method == "walls"),
+                    "lambda0_pencil": r.lambda0_pencil,
+                    "lambda0_walls": r.lambda0_walls,
                     "k_cut": d.k_cut,
                     "k_star": d.k_star,
                     "wavelength": d.wavelength,
@@ -189,6 +206,7 @@ def missing(R, a, seconds, name="no steady state found"):
     row = dict.fromkeys(
         ["h", "cells", "lambda0", "lambda0_coarser", "lambda0_spread", "k_cut", "k_star"], nan
     )
+    row.update(dict.fromkeys(["walls", "lambda0_pencil", "lambda0_walls"], nan))
     more = ["wavelength", "sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"]
     row.update(dict.fromkeys(more, nan))
     index = REGIMES.index(name) if name in REGIMES else -1
@@ -281,6 +299,8 @@ def regime_grid(rows) -> str:
                 cells.append(f"**{name}**")
                 continue
             extra = [] if r["h"] >= 0.1 else [f"h = {r['h']:g}"]
+            if r.get("walls", 0) == 1:
+                extra.append("walls")
             if not r["resolved"]:
                 extra.append("limit")
             if "bands" in name:
@@ -353,6 +373,12 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         default=3,
         help="meshes of 1, 2, … more cells on which λ₀ must agree too (0: halving alone)",
     )
+    parser.add_argument(
+        "--lambda0",
+        choices=("auto", "pencil", "walls"),
+        default="auto",
+        help="how λ₀ is computed: auto = the saturated cores as walls where there are any",
+    )
     parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
     parser.add_argument("--R", type=float, nargs="+", help="drum radii (default 2 … 64)")
     parser.add_argument("--cells", nargs="+", metavar="R:a", help="only these cells, no lines")
@@ -387,7 +413,15 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     if args.R:
         R_values = args.R
         line_R = [R for R in line_R if R <= max(args.R)]
-    pl = args.placements
+    run = functools.partial(  # a sweep with this run's options
+        sweep,
+        comm=comm,
+        tol=args.tol,
+        max_cells=args.max_cells,
+        points=args.points,
+        placements=args.placements,
+        method=args.lambda0,
+    )
     if args.computed:
         rows = read_rows(Path(args.computed))
     elif args.lines:
@@ -399,12 +433,10 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             xw = np.loadtxt(args.guess, delimiter=",", ndmin=2)
             guess = (xw[:, 0], xw[:, 1])
         for R, a_list in parse_cells(args.cells).items():  # the guess: the first R's
-            rows += sweep(
-                [R], a_list, comm, args.tol, args.max_cells, args.points, args.h0, guess, pl
-            )
+            rows += run([R], a_list, h0=args.h0, guess=guess)
             guess = None
     else:
-        rows = sweep(R_values, a_values, comm, args.tol, args.max_cells, args.points, placements=pl)
+        rows = run(R_values, a_values)
     # the computed rows first, before anything that could fail
     keys0 = [k for k in rows[0] if k != "regime_name"]
     write_columns(out / "phase_aR_computed.csv", {k: [r[k] for r in rows] for k in keys0}, comm)
@@ -413,9 +445,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         for label, a_of in (("a = 0.03", lambda R: 0.03), ("a R² = 0.48", lambda R: 0.48 / R**2)):
             line = []
             for R in line_R:
-                line += sweep(
-                    [R], [a_of(R)], comm, args.tol, args.max_cells, args.points, placements=pl
-                )
+                line += run([R], [a_of(R)])
             lines[label] = line
     wl = [dict(r, line=label) for label, line in lines.items() for r in line]
     data = Path(args.data)

@@ -507,12 +507,15 @@ def test_resolution_needs_every_node_placement_to_agree():
     2561 … 2563 cells it is positive (+0.34 … +0.39; docs/stability.md).  With the
     placements the point is not resolved on 2560 cells, where the halving test alone
     stops (``placements = 0``).  A mild drum (R = 4), whose interface spans many
-    cells, passes both."""
+    cells, passes both.  (The w pencil's λ₀: the walls', the default for saturated
+    states, spread less, tests/test_walls.py.)"""
     from fem_drum.stability.diagrams import resolved_point
 
     comm = MPI.COMM_SELF
     sc = scene(a=0.03, R=32.0, h=0.05)
-    placed = resolved_point(sc, 0.03, B, 0.05, comm, tol=0.5, max_cells=2560, points=4)
+    placed = resolved_point(
+        sc, 0.03, B, 0.05, comm, tol=0.5, max_cells=2560, points=4, method="pencil"
+    )
     coarse, fine = placed.lambda0
     assert placed.h == 0.025 and fine < 0 and coarse < 0 and abs(fine - coarse) < 0.5
     # the halving test alone would stop here, resolved; the placements say no

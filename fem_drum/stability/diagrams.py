@@ -185,6 +185,10 @@ class ResolvedPoint:
     w_centre: float  # w_s(0) (ψ_s(0) = tanh of it)
     # λ₀ on the last mesh's cell count + 1, + 2, + 3 (``placements``; empty if not tried)
     lambda0_placed: list = dataclasses.field(default_factory=list)
+    # how λ₀ was computed on the last mesh ("pencil" or "walls"), and both there
+    method: str = "pencil"
+    lambda0_pencil: float = float("nan")
+    lambda0_walls: float = float("nan")
 
     @property
     def spread(self) -> float:
@@ -193,11 +197,16 @@ class ResolvedPoint:
         return max(values) - min(values)
 
 
-def _lambda0_on(scene: Scene, a: float, b: float, cells: int, comm, guess) -> float:
-    """λ₀ of the steady state on a uniform radial mesh of ``cells`` cells, Newton from
-    ``guess`` ((x, w) of the state on a nearby mesh)."""
+def _lambda0_on(
+    scene: Scene, a: float, b: float, cells: int, comm, guess, method: str = "pencil"
+) -> float:
+    """λ₀ (by ``method``, :attr:`RadialStability.lambda0_method`) of the steady state on
+    a uniform radial mesh of ``cells`` cells, Newton from ``guess`` ((x, w) of the state
+    on a nearby mesh)."""
     dom = dataclasses.replace(scene.domain, h=None, nx=cells)
-    prob = RadialStability(dataclasses.replace(scene, domain=dom), comm, unknown="w")
+    prob = RadialStability(
+        dataclasses.replace(scene, domain=dom), comm, unknown="w", lambda0_method=method
+    )
     try:
         prob.set_parameters(a=a, b=b)
         xs = prob.V.tabulate_dof_coordinates()[:, 0]
@@ -218,6 +227,7 @@ def resolved_point(
     points: int = 12,
     guess=None,
     placements: int = 3,
+    method: str = "auto",
 ) -> ResolvedPoint:
     """The steady state in w and its axial spectrum at (a, b) on the scene's drum, the
     uniform radial mesh halved from h0 until λ₀ changes by less than ``tol``·max(1, |λ₀|)
@@ -233,13 +243,19 @@ def resolved_point(
     two, … more cells (nearly the same h, the nodes near x = ±R/2 moved by fractions
     of a cell), and the point is resolved only if all of them agree to ``tol`` with
     the same sign (``lambda0_placed``, ``spread``); else halving goes on.
-    ``placements = 0``: the halving test alone."""
+    ``placements = 0``: the halving test alone.
+
+    ``method``: how λ₀ is computed (:attr:`RadialStability.lambda0_method`); "auto"
+    takes the saturated cores as walls where the state has one (its λ₀ spreads 5–20×
+    less over placements, docs/stability.md "λ₀ with walls"), the pencil elsewhere."""
     R = scene.domain.R
     h, lams = h0, []
     while True:
         cells = round(2 * scene.domain.surface.half_width / h)
         dom = dataclasses.replace(scene.domain, h=h, nx=None)
-        prob = RadialStability(dataclasses.replace(scene, domain=dom), comm, unknown="w")
+        prob = RadialStability(
+            dataclasses.replace(scene, domain=dom), comm, unknown="w", lambda0_method=method
+        )
         prob.set_parameters(a=a, b=b)
         xs = prob.V.tabulate_dof_coordinates()[:, 0]
         state = prob.steady_state(guess_unknown=None if guess is None else np.interp(xs, *guess))
@@ -259,12 +275,17 @@ def resolved_point(
         placed = []
         if done and placements:
             placed = [
-                _lambda0_on(scene, a, b, cells + j, comm, guess) for j in range(1, placements + 1)
+                _lambda0_on(scene, a, b, cells + j, comm, guess, method)
+                for j in range(1, placements + 1)
             ]
             _log.info(f"a = {a:g}, R = {R:g}: λ₀ on {cells} + 1 … {placements} cells: {placed}")
             done = agree([lams[-1], *placed])
         if done or 2 * cells > max_cells:
             d = prob.dispersion(points=points)
+            saturated = prob.saturated()
+            used = "walls" if method == "walls" or (method == "auto" and saturated) else "pencil"
+            pencil = lams[-1] if used == "pencil" else prob.lambda0_pencil()
+            walls = prob.lambda0_walls() if saturated or used == "walls" else float("nan")
             prob.destroy()
             return ResolvedPoint(
                 a=a,
@@ -276,6 +297,9 @@ def resolved_point(
                 mu=state.mu,
                 w_centre=float(np.interp(0.0, *guess)),
                 lambda0_placed=placed,
+                method=used,
+                lambda0_pencil=pencil,
+                lambda0_walls=walls,
             )
         prob.destroy()
         h /= 2

@@ -64,6 +64,7 @@ from petsc4py import PETSc
 from fem_drum.formulations.entropy import sech2
 from fem_drum.scene import Scene
 from fem_drum.stability.steady import SteadySolver
+from fem_drum.stability.walls import has_core, wall_lambda0
 
 REGIMES = (
     "homogeneous",
@@ -77,6 +78,8 @@ EPS_PREFIX = "fem_drum_eps_"
 # entropy variable: sech² w_s and the mobility no smaller than this in the pencil (below
 # it, i.e. |w_s| > 320, they would underflow to 0 and leave zero rows)
 MOBILITY_FLOOR = 1e-280
+# how λ₀ is computed (RadialStability.lambda0_method)
+LAMBDA0_METHODS = ("pencil", "walls", "auto")
 # λ₀ within this of 0 counts as 0 (marginal: b = 1 at a = 0), rates likewise
 LAMBDA_TOL = 1e-9
 
@@ -150,9 +153,11 @@ class RadialStability(SteadySolver):
         eps_tol: float = 1e-11,
         unknown: str | None = None,
         lumped: bool | None = None,
+        lambda0_method: str = "pencil",
     ):
         super().__init__(scene, comm, unknown, lumped=lumped)
         self.eps_tol = eps_tol
+        self.lambda0_method = lambda0_method
         self._scale = None  # left scaling of the pencil's v rows (entropy variable)
         if self.entropy:
             self._eigen_forms_w()
@@ -299,9 +304,36 @@ class RadialStability(SteadySolver):
         self._require_state()
         return -self._extreme(self._fpp_expr, np.min)
 
+    @property
+    def lambda0_method(self) -> str:
+        """How :meth:`lambda0` (and so k_c and the regime) is computed: "pencil" (the
+        eigenproblem in the state's own unknown, the default), "walls" (the saturated
+        cores as walls, :meth:`lambda0_walls`) or "auto" (walls where the state has a
+        saturated core, :meth:`saturated`, else the pencil)."""
+        return self._lambda0_method
+
+    @lambda0_method.setter
+    def lambda0_method(self, method: str) -> None:
+        if method not in LAMBDA0_METHODS:
+            raise ValueError(f"lambda0_method = {method!r}: one of {', '.join(LAMBDA0_METHODS)}")
+        self._lambda0_method = method
+
+    def saturated(self) -> bool:
+        """Whether the steady state has a saturated core (a node with sech w_s below
+        :data:`~fem_drum.stability.walls.G_MIN`: f″ ≥ 1e8 there)."""
+        self._require_state()
+        return has_core(*self.gather_unknown())
+
     def lambda0(self) -> float:
-        """λ_min of H = f″(ψ_s) − ∂²ₓ with ∂ₓ = 0 at the walls (symmetric; the shift
-        below min f″ ≤ λ_min makes the nearest eigenvalue the smallest)."""
+        """λ_min of H = f″(ψ_s) − ∂²ₓ with ∂ₓ = 0 at the walls, by :attr:`lambda0_method`."""
+        method = self._lambda0_method
+        if method == "auto":
+            method = "walls" if self.saturated() else "pencil"
+        return self.lambda0_walls() if method == "walls" else self.lambda0_pencil()
+
+    def lambda0_pencil(self) -> float:
+        """λ₀ of the pencil in the state's unknown (symmetric in ψ; H_w η = λ S η in w;
+        the shift below min f″ ≤ λ_min makes the nearest eigenvalue the smallest)."""
         self._require_state()
         if self.entropy:  # H_w η = λ S η: not symmetric in this form
             self._assemble_pencil(self.Hmat, self.Mmat, self._H, self._HB, False)
@@ -314,6 +346,26 @@ class RadialStability(SteadySolver):
         shift = -self.condition() - 1.0
         values, _ = self._eig(self.Hmat, self.Mmat, shift, nev=1, hermitian=True)
         return float(values.min())
+
+    def lambda0_walls(self) -> float:
+        """λ₀ with the saturated cores as walls (:func:`~fem_drum.stability.walls.
+        wall_lambda0`): the same operator discretised in δψ on the free regions, with a
+        Dirichlet wall at each core's contact placed inside its cell; its error depends
+        far less on where the contacts fall among the nodes than :meth:`lambda0`'s
+        (docs/stability.md, "λ₀ with walls").  NumPy on the gathered nodal values."""
+        self._require_state()
+        x, u = self.gather_unknown()
+        if not self.entropy:
+            u = np.arctanh(np.clip(u, -1.0 + 1e-16, 1.0 - 1e-16))
+        p, phys = self.parameters(), self.physics
+
+        def s_prime(xq, psi):  # ∂s/∂ψ = b + c q + 2 d q ψ + 3 e q ψ²
+            q = phys.q(xq)
+            return (
+                p["b"] + p["c"] * q + 2 * float(phys.d) * q * psi + 3 * float(phys.e) * q * psi**2
+            )
+
+        return wall_lambda0(x, u, s_prime)
 
     def _upper_bound(self, k: float) -> float:
         """A rigorous upper bound of σ at wavenumber k: M_max max_{s≥k²} s(F − s)."""
