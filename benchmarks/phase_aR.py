@@ -252,7 +252,11 @@ def read_rows(path: Path) -> list[dict]:
     rows = []
     with open(path, newline="") as fh:
         for rec in csv.DictReader(fh):
-            row = {k: (float(v) if v not in ("", None) else float("nan")) for k, v in rec.items()}
+            row = {
+                k: (float(v) if v not in ("", None) else float("nan"))
+                for k, v in rec.items()
+                if k != "line"  # the λ* line's label (wavelength.csv), kept as text below
+            }
             if "regime" in row:
                 k = int(row["regime"])
                 row["regime_name"] = REGIMES[k] if k >= 0 else SPECTRUM_FAILED
@@ -448,6 +452,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
                 line += run([R], [a_of(R)])
             lines[label] = line
     wl = [dict(r, line=label) for label, line in lines.items() for r in line]
+    new_lines = bool(wl)  # lines computed by this run (else the stored ones stay as they are)
     data = Path(args.data)
     if args.merge:
         rows = merged(read_rows(data / "phase_aR.csv"), rows)
@@ -463,11 +468,11 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     write_columns(out / "wavelength.csv", wl_cols, comm)
     if args.merge:
         write_columns(data / "phase_aR.csv", cols, comm)
-        if wl:  # none computed nor stored: no empty table in its place
+        if new_lines:  # only lines this run computed: the stored table is left alone
             write_columns(data / "wavelength.csv", wl_cols, comm)
     if comm.rank == 0:
         keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
-        keys += ["lambda0_spread"]
+        keys += ["lambda0_spread", "walls", "lambda0_pencil", "lambda0_walls"]
         keys += ["wavelength", "sigma_star", "mu", "w_centre", "max_jump_w", "seconds"]
         fmt = {
             "h": "{:.4g}",
@@ -475,6 +480,9 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             "lambda0": "{:+.4g}",
             "lambda0_coarser": "{:+.4g}",
             "lambda0_spread": "{:.3g}",
+            "walls": "{:.0f}",
+            "lambda0_pencil": "{:+.4g}",
+            "lambda0_walls": "{:+.4g}",
             "wavelength": "{:.4g}",
             "sigma_star": "{:.3g}",
             "mu": "{:.6g}",

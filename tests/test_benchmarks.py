@@ -197,6 +197,37 @@ def test_phase_aR_lines_alone_keep_the_stored_grid(tmp_path):
     assert bad.returncode != 0 and "--lines" in bad.stderr
 
 
+def test_phase_aR_merges_stored_cells_beside_stored_lines(tmp_path):
+    """``phase_aR.py --computed F --merge``: rows taken from a file (no computing) go
+    into the stored grid while the stored λ* lines (text labels) are read and left
+    byte for byte as they are."""
+    import shutil
+
+    data = tmp_path / "data"
+    data.mkdir()
+    for name in ("phase_aR.csv", "wavelength.csv"):
+        shutil.copy(REPO / "docs" / "data" / name, data)
+    with open(data / "phase_aR.csv") as fh:
+        stored = list(csv.DictReader(fh))
+    computed = tmp_path / "computed.csv"
+    with open(computed, "w", newline="") as fh:
+        out = csv.DictWriter(fh, fieldnames=list(stored[0]))
+        out.writeheader()
+        out.writerow(dict(stored[0], lambda0="0.5"))  # one cell, "recomputed"
+    script = [sys.executable, str(REPO / "benchmarks" / "phase_aR.py")]
+    args = ["--computed", str(computed), "--merge", "--data", str(data)]
+    subprocess.run(
+        script + args + ["--out", str(tmp_path / "o")], check=True, cwd=REPO, capture_output=True
+    )
+    assert (data / "wavelength.csv").read_bytes() == (
+        REPO / "docs/data/wavelength.csv"
+    ).read_bytes()
+    with open(data / "phase_aR.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(stored) and float(rows[0]["lambda0"]) == 0.5
+    assert [r["lambda0"] for r in rows[1:]] == [r["lambda0"] for r in stored[1:]]
+
+
 def test_axial_from_steady_exits_on_two_ranks(tmp_path):
     """``mpirun -n 2 benchmarks/axial_from_steady.py`` with its σ(k) prediction: the run
     finishes and the processes exit (with the prediction on rank 0 alone they hung at
