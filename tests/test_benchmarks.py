@@ -1,6 +1,7 @@
 """Smoke tests of the benchmark scripts on tiny sizes (the real runs: make bench)."""
 
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -251,3 +252,19 @@ def test_axial_from_steady_exits_on_two_ranks(tmp_path):
         one["run"]["sigma"] == two["run"]["sigma"]
         and one["run"]["lambda0"] == two["run"]["lambda0"]
     )
+
+
+def test_lambda0_placements_writes_both_lambda0_per_mesh(tmp_path):
+    """``lambda0_placements.py``: one row per mesh N, N + 1 with the w pencil's λ₀ and the
+    walls' (a = 0.5, R = 4: the two within the pencil's placement error of each other)."""
+    out = tmp_path / "p.csv"
+    script = [sys.executable, str(REPO / "benchmarks" / "lambda0_placements.py")]
+    args = ["--R", "4", "--a", "0.5", "--cells", "400", "--placements", "1", "--csv", str(out)]
+    subprocess.run(script + args, check=True, cwd=REPO, capture_output=True)
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(float(r["cells"])) for r in rows] == [400, 401]
+    pencil = [float(r["lambda0_pencil"]) for r in rows]
+    walls = [float(r["lambda0_walls"]) for r in rows]
+    assert all(math.isfinite(v) for v in pencil + walls)
+    assert abs(walls[0] - pencil[0]) < 0.05 * max(1.0, abs(pencil[0]))
