@@ -197,6 +197,23 @@ class ResolvedPoint:
         return max(values) - min(values)
 
 
+def _solved_on(scene: Scene, a: float, b: float, dom, comm, guess, method: str):
+    """A :class:`RadialStability` on the radial domain ``dom`` with its steady state at
+    (a, b) in w, Newton from ``guess`` ((x, w) of a state on a nearby mesh, or None for
+    the solver's own start): (problem, state).  The caller destroys the problem."""
+    prob = RadialStability(
+        dataclasses.replace(scene, domain=dom), comm, unknown="w", lambda0_method=method
+    )
+    try:
+        prob.set_parameters(a=a, b=b)
+        xs = prob.V.tabulate_dof_coordinates()[:, 0]
+        state = prob.steady_state(guess_unknown=None if guess is None else np.interp(xs, *guess))
+    except BaseException:
+        prob.destroy()
+        raise
+    return prob, state
+
+
 def _lambda0_on(
     scene: Scene, a: float, b: float, cells: int, comm, guess, method: str = "pencil"
 ) -> float:
@@ -204,13 +221,8 @@ def _lambda0_on(
     a uniform radial mesh of ``cells`` cells, Newton from ``guess`` ((x, w) of the state
     on a nearby mesh)."""
     dom = dataclasses.replace(scene.domain, h=None, nx=cells)
-    prob = RadialStability(
-        dataclasses.replace(scene, domain=dom), comm, unknown="w", lambda0_method=method
-    )
+    prob, _ = _solved_on(scene, a, b, dom, comm, guess, method)
     try:
-        prob.set_parameters(a=a, b=b)
-        xs = prob.V.tabulate_dof_coordinates()[:, 0]
-        prob.steady_state(guess_unknown=np.interp(xs, *guess))
         return prob.lambda0()
     finally:
         prob.destroy()
@@ -253,12 +265,7 @@ def resolved_point(
     while True:
         cells = round(2 * scene.domain.surface.half_width / h)
         dom = dataclasses.replace(scene.domain, h=h, nx=None)
-        prob = RadialStability(
-            dataclasses.replace(scene, domain=dom), comm, unknown="w", lambda0_method=method
-        )
-        prob.set_parameters(a=a, b=b)
-        xs = prob.V.tabulate_dof_coordinates()[:, 0]
-        state = prob.steady_state(guess_unknown=None if guess is None else np.interp(xs, *guess))
+        prob, state = _solved_on(scene, a, b, dom, comm, guess, method)
         guess = prob.gather_unknown()
         lams.append(prob.lambda0())  # the resolution test; the full spectrum at the end
         _log.info(
