@@ -258,8 +258,9 @@ def resolved_point(
     ``placements = 0``: the halving test alone.
 
     ``method``: how λ₀ is computed (:attr:`RadialStability.lambda0_method`); "auto"
-    takes the saturated cores as walls where the state has one (its λ₀ spreads 5–20×
-    less over placements, docs/stability.md "λ₀ with walls"), the pencil elsewhere."""
+    takes the saturated cores as walls where the state has one (with ~100 nodes or more
+    across an interface its λ₀ spreads far less over placements, docs/stability.md
+    "λ₀ with walls"), the pencil elsewhere."""
     R = scene.domain.R
     h, lams = h0, []
     while True:
@@ -289,10 +290,13 @@ def resolved_point(
             done = agree([lams[-1], *placed])
         if done or 2 * cells > max_cells:
             d = prob.dispersion(points=points)
-            saturated = prob.saturated()
-            used = "walls" if method == "walls" or (method == "auto" and saturated) else "pencil"
+            used = prob.lambda0_used()
+            # the other method's λ₀ on this mesh (the walls' only where a core saturates)
             pencil = lams[-1] if used == "pencil" else prob.lambda0_pencil()
-            walls = prob.lambda0_walls() if saturated or used == "walls" else float("nan")
+            if used == "walls":
+                walls = lams[-1]
+            else:
+                walls = prob.lambda0_walls() if prob.saturated() else float("nan")
             prob.destroy()
             return ResolvedPoint(
                 a=a,

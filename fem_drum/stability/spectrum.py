@@ -326,10 +326,13 @@ class RadialStability(SteadySolver):
 
     def lambda0(self) -> float:
         """λ_min of H = f″(ψ_s) − ∂²ₓ with ∂ₓ = 0 at the walls, by :attr:`lambda0_method`."""
-        method = self._lambda0_method
-        if method == "auto":
-            method = "walls" if self.saturated() else "pencil"
-        return self.lambda0_walls() if method == "walls" else self.lambda0_pencil()
+        return self.lambda0_walls() if self.lambda0_used() == "walls" else self.lambda0_pencil()
+
+    def lambda0_used(self) -> str:
+        """The method :meth:`lambda0` takes for the current state: "auto" resolved."""
+        if self._lambda0_method == "auto":
+            return "walls" if self.saturated() else "pencil"
+        return self._lambda0_method
 
     def lambda0_pencil(self) -> float:
         """λ₀ of the pencil in the state's unknown (symmetric in ψ; H_w η = λ S η in w;
