@@ -5,7 +5,8 @@ updates u ← u − α δ, where α ≤ 1 is the largest step that keeps every b
 of freedom a fixed fraction (τ) of its distance away from ±1 ("fraction to the
 boundary"), or — where the full step would cross ±1 — takes the ψ part of the step in
 w = artanh ψ.  ψ therefore never reaches ±1, where artanh and the free energy are
-singular.  The iteration stops when ‖δ‖∞ < stol with a full step, or ‖F‖₂ < atol; it
+singular.  The iteration stops when ‖δ‖∞ < stol with a full step, or ‖F‖₂ < atol, or
+(``stall_tol``) when full steps below that looser bound stop reducing ‖F‖; it
 fails (and says why) on a non-finite residual, a linear solver failure, a vanishing
 step length or too many iterations.  Which degrees of freedom are bounded is the
 formulation's choice (:meth:`fem_drum.formulations.Formulation.bounded_dofs`).
@@ -65,6 +66,8 @@ class NewtonSolver:
         residual_test: bool = True,
         refresh_jacobian: float | None = None,
         relative_stol: bool = False,
+        stall_tol: float | None = None,
+        stall_window: int = 5,
     ):
         self.assembler, self.comm = assembler, comm
         self.bounded = np.asarray(bounded, dtype=np.int64)
@@ -83,6 +86,19 @@ class NewtonSolver:
         # a = 1, R = 32 reaches 1280, where increments stall at 1e-10 with the residual
         # at rounding, measured)
         self.relative_stol = relative_stol
+        # convergence at the rounding floor, for capped (w = artanh ψ) unknowns only
+        # (``stall_tol``, relative as stol is; None: off): ``stall_window`` full Newton
+        # steps in a row, each with ‖δw‖∞ below stall_tol and the step in ψ,
+        # max sech² w |δw|, below stall_tol (absolute), over which ‖F‖ did not fall by
+        # 10×.  Where a node sits at a saturated core's edge (sech² w ~ e^{−388}) its w
+        # can wander by 1e-7 … 3e-6 per iteration with ‖F‖ at rounding (1e-12) for
+        # hundreds of iterations, never meeting stol, and ψ with it by ≤ 1.1e-10 at the
+        # interface (R = 32, a = 0.3 on 81 920 cells, measured)
+        if stall_tol is not None and stall_window < 2:
+            raise ValueError(f"stall_window = {stall_window} must be at least 2")
+        if stall_tol is not None and cap is None:
+            raise ValueError("stall_tol applies to capped (w) unknowns: give capped and cap")
+        self.stall_tol, self.stall_window = stall_tol, int(stall_window)
         if jacobian not in ("every_iteration", "once_per_step"):
             raise ValueError(f"jacobian = {jacobian!r}: 'every_iteration' or 'once_per_step'")
         # "once_per_step": chord Newton — J assembled and factorised at the first
@@ -112,6 +128,7 @@ class NewtonSolver:
         u_arr = asm.u.x.array
         rnorm = np.inf
         stale, last_dnorm = False, np.inf
+        recent = []  # (full step below stall_tol, ‖F‖) of the last iterations
         for it in range(1, self.max_it + 1):
             b = asm.residual()
             assemble_j = it == 1 or not self.reuse_jacobian or stale
@@ -136,6 +153,11 @@ class NewtonSolver:
             local = [np.max(np.abs(delta), initial=0.0)]
             if self.use_cap:  # the capped entries' maximum in the same reduction
                 local.append(np.max(np.abs(delta[self.capped]), initial=0.0))
+            if self.stall_tol is not None:  # the step in ψ = tanh w: sech² w |δw|
+                w = u_arr[self.capped]
+                e = np.exp(-2.0 * np.abs(w))
+                sech2 = 4.0 * e / (1.0 + e) ** 2
+                local.append(np.max(sech2 * np.abs(delta[self.capped]), initial=0.0))
             if self.relative_stol:
                 local.append(np.max(np.abs(u_arr[self.capped]), initial=0.0))
             maxima = np.empty(len(local))
@@ -162,9 +184,27 @@ class NewtonSolver:
                 reason = self._saturated(u_arr)
                 if reason:
                     return NewtonResult(False, it, rnorm, reason)
-            stol = self.stol * max(1.0, float(maxima[-1])) if self.relative_stol else self.stol
+            scale = max(1.0, float(maxima[-1])) if self.relative_stol else 1.0
+            stol = self.stol * scale
             if alpha == 1.0 and adjust is None and dnorm < stol:
                 return NewtonResult(True, it, rnorm, "update below stol")
+            if self.stall_tol is not None:
+                psi_step = float(maxima[2 if self.use_cap else 1])
+                small = dnorm < self.stall_tol * scale and psi_step < self.stall_tol
+                recent = [*recent, (alpha == 1.0 and adjust is None and small, rnorm)]
+                recent = recent[-self.stall_window :]
+                if (
+                    len(recent) == self.stall_window
+                    and all(small for small, _ in recent)
+                    and recent[-1][1] > 0.1 * recent[0][1]
+                ):
+                    return NewtonResult(
+                        True,
+                        it,
+                        rnorm,
+                        f"update stalled below stall_tol at the rounding floor (‖δ‖∞ = "
+                        f"{dnorm:.2g}, ‖F‖ = {rnorm:.2g} over {self.stall_window} iterations)",
+                    )
         return NewtonResult(
             False, self.max_it, rnorm, f"no convergence in {self.max_it} iterations"
         )

@@ -32,10 +32,11 @@ of the same one-parameter family of steady states (one per mean), whose means di
 the Gauss rule's error (:meth:`SteadySolver.mean_of` measures a state's mean as the
 constraint in use does).  Newton caps |δw| at
 :data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration and judges
-convergence on the increments, relative to max(1, max |w|).  No row of this system
-degenerates: in a saturated core the w rows are w − s − μ_s = 0 (the mass matrix), and
-only the constraint row's entries fall to 0 there, which MUMPS pivots
-over (condition estimates and Newton histories: benchmarks/steady_conditioning.py,
+convergence on the increments, relative to max(1, max |w|), or at the rounding floor
+(:data:`STALL_TOL`, the ``stall_tol`` of :class:`~fem_drum.solver.newton.NewtonSolver`).
+No row of this system degenerates: in a saturated core the w rows are w − s − μ_s = 0
+(the mass matrix), and only the constraint row's entries fall to 0 there, which MUMPS
+pivots over (condition estimates and Newton histories: benchmarks/steady_conditioning.py,
 docs/stability.md).
 """
 
@@ -71,6 +72,12 @@ DIRECT = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "
 # the contrast at which the entropy variable's fallback ramps the drive before b (< 1:
 # one branch from the flat start)
 B_RAMP = 0.9
+# Newton in w also stops, converged, when full steps below this (in w relative, as
+# stol; in ψ = tanh w absolute) no longer reduce the residual: the increments of the
+# nodes at a saturated core's edge stall at the rounding floor (R = 32, a = 0.3 on
+# 81 920 cells: 1e-7 … 3e-6 in w, 1e-8 relative to max |w| = 385, and ≤ 1.1e-10 in ψ,
+# with ‖F‖ at 1e-12, measured)
+STALL_TOL = 1e-7
 
 
 class SteadyStateError(RuntimeError):
@@ -368,6 +375,7 @@ class SteadySolver:
                     cap=self._increment_cap,
                     residual_test=False,
                     relative_stol=True,
+                    stall_tol=STALL_TOL,
                 )
             else:
                 self._newton = NewtonSolver(
