@@ -66,6 +66,7 @@ def sweep(
     guess=None,
     placements=3,
     method="auto",
+    walls_rates=True,
 ):
     """One resolved point per (R, a), a ascending per R, each starting from its
     neighbour's state (the first R's first from ``guess``, (x, w), if given; each further
@@ -99,6 +100,7 @@ def sweep(
                     guess=first_guess,
                     placements=placements,
                     method=method,
+                    walls_rates=walls_rates,
                 )
 
             try:
@@ -393,6 +395,12 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     parser.add_argument("--data", default=str(REPO / "docs/data"), help="stored tables")
     parser.add_argument("--h0", type=float, default=None, help="the first mesh of --cells")
     parser.add_argument(
+        "--bound-rates",
+        action="store_true",
+        help="where λ₀ by walls is positive, no rates of the w pencil: radial only "
+        "from λ₀ > 0 (radial_rate NaN)",
+    )
+    parser.add_argument(
         "--guess", default=None, help="CSV (x, w) of a state to start the first --cells R from"
     )
     parser.add_argument(
@@ -425,6 +433,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         points=args.points,
         placements=args.placements,
         method=args.lambda0,
+        walls_rates=not args.bound_rates,
     )
     if args.computed:
         rows = read_rows(Path(args.computed))

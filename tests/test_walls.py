@@ -128,3 +128,43 @@ def test_saturated_drum_spreads_less_over_placements_than_the_w_pencil():
         walls.append(w)
     assert min(walls) > 0
     assert max(walls) - min(walls) < (max(fem) - min(fem)) / 5
+
+
+def test_positive_walls_lambda0_settles_the_regime_without_the_pencils_rates(comm):
+    # a = 0.5, R = 4 on 400 cells: a saturated core, λ₀ by walls > 0.  The rates of the
+    # pencil converge here, and every one is negative, as λ₀ > 0 bounds them
+    # (σ(k) ≤ 0 for all k where H + k² > 0): dispersion(rates=False) gives the same
+    # regime without an eigen solve of the pencil
+    sc = Scene(
+        domain=Domain(R=4.0, nx=400),
+        model=Model(a=0.5, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+    p = RadialStability(sc, comm, unknown="w", lambda0_method="walls")
+    try:
+        p.steady_state()
+        assert p.saturated() and p.lambda0() > 0
+        full = p.dispersion(points=6)
+        bound = p.dispersion(points=6, rates=False)
+    finally:
+        p.destroy()
+    assert full.regime == bound.regime == "radial only"
+    assert np.all(full.sigma < 0) and full.radial_rate <= 1e-9
+    assert np.all(np.isnan(bound.sigma)) and math.isnan(bound.radial_rate)
+    assert bound.lambda0 == full.lambda0 and bound.k_cut == 0.0
+
+
+def test_rates_false_is_refused_where_lambda0_is_not_positive(comm):
+    # R = 4, a = 0.03: bands (λ₀ < 0), so the regime needs the rates
+    sc = Scene(
+        domain=Domain(R=4.0, nx=80),
+        model=Model(a=0.03, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+    p = RadialStability(sc, comm, unknown="w")
+    try:
+        p.steady_state()
+        with pytest.raises(ValueError, match="rates=False needs λ₀ > 0"):
+            p.dispersion(points=4, rates=False)
+    finally:
+        p.destroy()

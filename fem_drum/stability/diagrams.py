@@ -12,7 +12,7 @@ from mpi4py import MPI
 
 from fem_drum.log import get_logger
 from fem_drum.scene import Scene
-from fem_drum.stability.spectrum import REGIMES, RadialStability
+from fem_drum.stability.spectrum import LAMBDA_TOL, REGIMES, RadialStability
 from fem_drum.stability.steady import SteadyStateError
 
 _log = get_logger("stability.diagrams")
@@ -240,6 +240,7 @@ def resolved_point(
     guess=None,
     placements: int = 3,
     method: str = "auto",
+    walls_rates: bool = True,
 ) -> ResolvedPoint:
     """The steady state in w and its axial spectrum at (a, b) on the scene's drum, the
     uniform radial mesh halved from h0 until λ₀ changes by less than ``tol``·max(1, |λ₀|)
@@ -260,7 +261,12 @@ def resolved_point(
     ``method``: how λ₀ is computed (:attr:`RadialStability.lambda0_method`); "auto"
     takes the saturated cores as walls where the state has one (with ~100 nodes or more
     across an interface its λ₀ spreads far less over placements, docs/stability.md
-    "λ₀ with walls"), the pencil elsewhere."""
+    "λ₀ with walls"), the pencil elsewhere.  ``walls_rates=False``: where λ₀ came from
+    the walls and is positive, the last mesh's dispersion solves no eigenproblem of the
+    pencil (σ and the radial rate NaN; the regime "radial only" follows from λ₀ > 0,
+    :meth:`RadialStability.dispersion`): those rates are the w pencil's, whose
+    saturated spectra are the ones that do not converge (R = 32, a = 0.3 on 163 840
+    cells)."""
     R = scene.domain.R
     h, lams = h0, []
     while True:
@@ -289,8 +295,9 @@ def resolved_point(
             _log.info(f"a = {a:g}, R = {R:g}: λ₀ on {cells} + 1 … {placements} cells: {placed}")
             done = agree([lams[-1], *placed])
         if done or 2 * cells > max_cells:
-            d = prob.dispersion(points=points)
             used = prob.lambda0_used()
+            rates = walls_rates or used != "walls" or not lams[-1] > LAMBDA_TOL
+            d = prob.dispersion(points=points, rates=rates)
             # the other method's λ₀ on this mesh (the walls' only where a core saturates)
             pencil = lams[-1] if used == "pencil" else prob.lambda0_pencil()
             if used == "walls":

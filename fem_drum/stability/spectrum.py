@@ -562,20 +562,32 @@ class RadialStability(SteadySolver):
         return values, [p[1] for p in pairs[:nev]]
 
     # ------------------------------------------------------------------ results
-    def dispersion(self, ks=None, points: int = 24) -> Dispersion:
+    def dispersion(self, ks=None, points: int = 24, rates: bool = True) -> Dispersion:
         """σ_max at the wavenumbers ``ks`` (default: ``points`` values up to 1.5 k_c, or
         up to 1 when nothing grows; ``ks=()`` for none), and the most unstable k*:
         the best of ``points`` samples of (0, k_c), refined by bounded Brent
-        maximisation between its neighbours; with its eigenfunction."""
+        maximisation between its neighbours; with its eigenfunction.
+
+        ``rates=False`` (only where λ₀ > 0): no eigen solve of the pencil; σ, the
+        radial rate and φ are NaN and the regime follows from λ₀ alone.  σ(k) is an
+        eigenvalue of −K_k (H + k²), K_k = −∂ₓ M_s ∂ₓ + k² M_s ≥ 0 (M_s ≥ 0 the
+        mobility), so where H + k² ≥ λ₀ + k² > 0 it is similar to the eigenvalues of
+        −(H + k²)^{1/2} K_k (H + k²)^{1/2} ≤ 0: nothing grows at any k, k = 0 included
+        (for saturated cores whose pencil rates do not converge: λ₀ by walls)."""
         self._require_state()
         lam0 = self.lambda0()
+        if not rates and not lam0 > LAMBDA_TOL:
+            raise ValueError(
+                f"rates=False needs λ₀ > 0 (the regime then follows from it); λ₀ = {lam0:.6g}"
+            )
         k_cut = math.sqrt(-lam0) if lam0 < -LAMBDA_TOL else 0.0
         if ks is None:
             top = 1.5 * k_cut if k_cut > 0 else 1.0
             ks = np.linspace(top / points, top, points)
         ks = np.asarray(ks, dtype=float)
-        sig = np.array([self.sigma_max(k) for k in ks])
-        k_star, s_star = float("nan"), float("nan")
+        nan = float("nan")
+        sig = np.array([self.sigma_max(k) if rates else nan for k in ks])
+        k_star, s_star = nan, nan
         if k_cut > 0:
             from scipy.optimize import minimize_scalar
 
@@ -593,11 +605,15 @@ class RadialStability(SteadySolver):
             k_star, s_star = (float(res.x), -float(res.fun))
             if s_star < values[i]:
                 k_star, s_star = float(grid[i]), float(values[i])
-        k_phi = k_star if k_cut > 0 else (float(ks[0]) if ks.size else 0.1)
-        _, (phi,) = self.rates(k_phi, vectors=True)
-        x, phi_vals = self.gather(phi)
-        i = np.argmax(np.abs(phi_vals))
-        phi_vals = phi_vals / phi_vals[i]
+        if rates:
+            k_phi = k_star if k_cut > 0 else (float(ks[0]) if ks.size else 0.1)
+            _, (phi,) = self.rates(k_phi, vectors=True)
+            x, phi_vals = self.gather(phi)
+            i = np.argmax(np.abs(phi_vals))
+            phi_vals = phi_vals / phi_vals[i]
+        else:
+            x, phi_vals = self.gather()
+            phi_vals = np.full(x.size, nan)
         _, psi_vals = self.gather()
         _, unknown_vals = self.gather_unknown()
         mob = self.comm.allreduce(fem.assemble_scalar(self._mob_integral), op=MPI.SUM)
@@ -610,7 +626,7 @@ class RadialStability(SteadySolver):
             lambda0=lam0,
             mu_slope=self.mu_slope(),
             condition=self.condition(),
-            radial_rate=self.radial_rate(),
+            radial_rate=self.radial_rate() if rates else nan,
             x=x,
             psi_s=psi_vals,
             phi=phi_vals,
@@ -623,6 +639,8 @@ class RadialStability(SteadySolver):
 
     def classify(self, d: Dispersion, psi_vals: np.ndarray) -> str:
         uniform = np.ptp(psi_vals) < 1e-9
+        if math.isnan(d.radial_rate) and not d.lambda0 > LAMBDA_TOL:
+            raise ValueError("no radial rate to classify a state with λ₀ ≤ 0 by")
         if d.radial_rate > LAMBDA_TOL:
             return "radially unstable"
         grows = d.k_cut > 0
