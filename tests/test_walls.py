@@ -168,3 +168,23 @@ def test_rates_false_is_refused_where_lambda0_is_not_positive(comm):
             p.dispersion(points=4, rates=False)
     finally:
         p.destroy()
+
+
+def test_resolved_point_settles_positive_walls_without_the_rates(comm):
+    # the same saturated state as above through resolved_point: walls_rates=False keeps
+    # every λ₀ and the regime, and solves no rate of the pencil
+    from fem_drum.stability.diagrams import resolved_point
+
+    sc = Scene(
+        domain=Domain(R=4.0, h=0.02),
+        model=Model(a=0.5, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+    kw = dict(tol=0.05, max_cells=800, points=4, placements=1)
+    full = resolved_point(sc, 0.5, B, 0.02, comm, **kw)
+    bound = resolved_point(sc, 0.5, B, 0.02, comm, walls_rates=False, **kw)
+    assert full.method == bound.method == "walls"
+    assert bound.lambda0 == full.lambda0 and bound.lambda0_placed == full.lambda0_placed
+    assert bound.dispersion.regime == full.dispersion.regime == "radial only"
+    assert math.isnan(bound.dispersion.radial_rate) and np.all(np.isnan(bound.dispersion.sigma))
+    assert np.all(full.dispersion.sigma < 0)
