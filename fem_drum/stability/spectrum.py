@@ -605,16 +605,13 @@ class RadialStability(SteadySolver):
             k_star, s_star = (float(res.x), -float(res.fun))
             if s_star < values[i]:
                 k_star, s_star = float(grid[i]), float(values[i])
-        if rates:
+        x, psi_vals = self.gather()
+        phi_vals = np.full(x.size, nan)
+        if rates:  # x then from φ's own space
             k_phi = k_star if k_cut > 0 else (float(ks[0]) if ks.size else 0.1)
             _, (phi,) = self.rates(k_phi, vectors=True)
             x, phi_vals = self.gather(phi)
-            i = np.argmax(np.abs(phi_vals))
-            phi_vals = phi_vals / phi_vals[i]
-        else:
-            x, phi_vals = self.gather()
-            phi_vals = np.full(x.size, nan)
-        _, psi_vals = self.gather()
+            phi_vals = phi_vals / phi_vals[np.argmax(np.abs(phi_vals))]
         _, unknown_vals = self.gather_unknown()
         mob = self.comm.allreduce(fem.assemble_scalar(self._mob_integral), op=MPI.SUM)
         out = Dispersion(
@@ -639,8 +636,6 @@ class RadialStability(SteadySolver):
 
     def classify(self, d: Dispersion, psi_vals: np.ndarray) -> str:
         uniform = np.ptp(psi_vals) < 1e-9
-        if math.isnan(d.radial_rate) and not d.lambda0 > LAMBDA_TOL:
-            raise ValueError("no radial rate to classify a state with λ₀ ≤ 0 by")
         if d.radial_rate > LAMBDA_TOL:
             return "radially unstable"
         grows = d.k_cut > 0

@@ -67,7 +67,7 @@ from fem_drum.solver import NewtonSolver
 # MUMPS for the saddle-point systems (bordered Newton matrix, A − τB): zero diagonal
 # blocks need pivoting, which PETSc's own LU does not do.  Ordering by QAMD (ICNTL(7) =
 # 6), which detects quasi-dense rows: the bordered matrix has one (μ_s's column and the
-# constraint row), and the automatic choice here (PORD) took 3.6 s, 17 s and > 10 min
+# constraint row), and the automatic choice here (PORD) took 3.6 s, 17 s and > 12 min
 # for its analysis on 40 960, 81 920 and 163 840 cells, QAMD 0.03, 0.16 and 0.29 s
 # (a tridiagonal arrow matrix, measured)
 DIRECT = {
