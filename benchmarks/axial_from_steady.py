@@ -207,9 +207,10 @@ def run(args):
     ks = 2 * np.pi * np.arange(1, MODES + 1) / args.L
     h_y = args.L / scene.domain.cells()[1]
     meta_path = out / "prediction.json"
-    # every rank computes the (1D, cheap) prediction on COMM_SELF, rank 0 writes it: done
-    # on rank 0 alone, 2-rank runs hung at exit after their last step (the cause not
-    # traced; tests/test_benchmarks.py::test_axial_from_steady_exits_on_two_ranks)
+    # every rank computes the (1D, cheap) prediction on COMM_SELF, rank 0 writes it.  Done
+    # on rank 0 alone, 2-rank runs once hung at exit after their last step: only rank 0
+    # had imported slepc4py (fem_drum.parallel.initialise_slepc now imports it everywhere;
+    # tests/test_benchmarks.py::test_axial_from_steady_exits_on_two_ranks)
     if not (args.restart and meta_path.exists()):
         meta = {"R": args.R, "L": args.L, "a": args.a, "b": args.b, "k": ks.tolist()}
         if not args.no_spectrum:

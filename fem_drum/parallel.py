@@ -3,7 +3,8 @@ fails, and a clear message when DOLFINx is missing.
 
 Nothing here runs on import: entry points (the CLI's ``main``, the test suite's
 conftest) call :func:`abort_on_uncaught_exception`; the finite-element modules call
-:func:`require_dolfinx` before importing DOLFINx.
+:func:`require_dolfinx` before importing DOLFINx (which also initialises SLEPc on every
+rank, :func:`initialise_slepc`).
 """
 
 from __future__ import annotations
@@ -53,3 +54,21 @@ def require_dolfinx() -> None:
             f"fem-drum needs DOLFINx >= {'.'.join(map(str, MIN_DOLFINX))}, "
             f"found {dolfinx.__version__} at {dolfinx.__file__}."
         )
+    initialise_slepc()
+
+
+def initialise_slepc() -> None:
+    """Import slepc4py (initialising SLEPc) now, on every rank that imports fem-drum's
+    finite-element modules, rather than at the first eigen solve.
+
+    Under mpirun, a process that imported slepc4py runs a collective garbage clean-up on
+    PETSC_COMM_WORLD inside PetscFinalize at exit (an MPI_Allreduce, seen with gdb); a
+    process that did not skips it.  So when only some ranks import it (an eigen solve on
+    rank 0 alone, on COMM_SELF) the job never exits: rank 0 waits in that Allreduce,
+    the others in MPI_Finalize (PETSc 3.22, Open MPI 5;
+    tests/test_environment.py::test_exit_after_one_rank_used_slepc).  Without
+    slepc4py (no eigen solves), nothing happens."""
+    try:
+        import slepc4py.SLEPc  # noqa: F401
+    except ImportError:
+        pass

@@ -146,3 +146,31 @@ def test_collective_assembly_matches_serial(comm):
     s_ser, n_ser = assembled(MPI.COMM_SELF)
     assert s_par == pytest.approx(s_ser, rel=1e-13)
     assert n_par == pytest.approx(n_ser, rel=1e-13)
+
+
+def test_exit_after_one_rank_used_slepc(tmp_path):
+    """A 2-rank job in which only rank 0 uses SLEPc (an eigen solve on COMM_SELF) exits:
+    fem-drum initialises SLEPc on every rank at import (fem_drum.parallel.initialise_slepc);
+    imported by rank 0 alone, slepc4py left rank 0 in a collective clean-up inside
+    PetscFinalize that rank 1 skips, and the job never ended."""
+    script = tmp_path / "one_rank_slepc.py"
+    script.write_text(
+        "from mpi4py import MPI\n"
+        "import fem_drum.discretisation  # noqa: F401\n"
+        "if MPI.COMM_WORLD.rank == 0:\n"
+        "    from slepc4py import SLEPc\n"
+        "    eps = SLEPc.EPS().create(MPI.COMM_SELF)\n"
+        "    eps.destroy()\n"
+        "print(MPI.COMM_WORLD.rank, 'finished', flush=True)\n"
+    )
+    try:
+        proc = subprocess.run(
+            ["mpirun", "-n", "2", sys.executable, str(script)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"the 2-rank job did not exit within 60 s: {exc.stdout!r}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert sorted(proc.stdout.split()) == sorted("0 finished 1 finished".split())
