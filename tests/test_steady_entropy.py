@@ -524,3 +524,26 @@ def test_resolution_needs_every_node_placement_to_agree():
     assert placed.spread > 0.5
     mild = resolved_point(scene(a=0.03, R=4.0), 0.03, B, 0.1, comm, tol=0.05, points=4)
     assert mild.converged and len(mild.lambda0_placed) == 3 and mild.spread < 0.05
+
+
+@pytest.mark.mpi
+def test_the_bordered_factorisation_has_the_workspace_it_needs(comm):
+    """MUMPS under QAMD ordering underestimated its workspace for the bordered Newton
+    matrix of the flat start at R = 16, a = c = 1/512 on 5120 and 10 240 cells
+    (INFOG(1) = −9, short by 246 entries: the KSP failed, and with it the continuation
+    from zero drive at R = 16, a = 1).  ``DIRECT`` gives MUMPS 100 % more workspace
+    than it estimates (ICNTL(14)): the first Newton iteration's solve succeeds."""
+    sc = Scene(
+        domain=Domain(R=16.0, nx=5120),
+        model=Model(a=1.0, b=B, formulation="entropy"),
+        initial=Initial(mean=0.0, amplitude=0.0),
+    )
+    p = SteadySolver(sc, comm, unknown="w")
+    try:
+        p._reset(0.0)
+        p._scale_drive(p.parameters(), 1.0 / 512)
+        result = p._newton_solve(0.0, 1e-11, 1)
+        assert "linear solver failed" not in result.reason, result.reason
+        assert np.all(np.isfinite(p.u.x.array))
+    finally:
+        p.destroy()

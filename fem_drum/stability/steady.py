@@ -69,12 +69,16 @@ from fem_drum.solver import NewtonSolver
 # 6), which detects quasi-dense rows: the bordered matrix has one (μ_s's column and the
 # constraint row), and the automatic choice here (PORD) took 3.6 s, 17 s and > 12 min
 # for its analysis on 40 960, 81 920 and 163 840 cells, QAMD 0.03, 0.16 and 0.29 s
-# (a tridiagonal arrow matrix, measured)
+# (a tridiagonal arrow matrix, measured).  Under QAMD, MUMPS once estimated too little
+# workspace (INFOG(1) = −9, the flat start at R = 16, a = 1/512 on 5120 cells, short by
+# 246 entries): ICNTL(14) = 100 lets it use 100 % more than its estimate (default 20 %)
+# (tests/test_steady_entropy.py::test_the_bordered_factorisation_has_the_workspace_it_needs)
 DIRECT = {
     "ksp_type": "preonly",
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
     "mat_mumps_icntl_7": 6,
+    "mat_mumps_icntl_14": 100,
 }
 
 
