@@ -1,6 +1,8 @@
 """Newton in an unbounded unknown w = artanh ψ stops at the rounding floor
 (``stall_tol``): a node whose w the residual does not determine beyond rounding (a
-saturated core's edge) is converged when ψ no longer moves, and only then."""
+saturated core's edge) is converged when ψ no longer moves, and only then.  Nodes that
+stay saturated through a step do not count towards the cap on |δw| (``cap_exempt``);
+a node that enters or leaves saturation still does."""
 
 from types import SimpleNamespace
 
@@ -45,7 +47,7 @@ class NoisyDiagonal:
             adjust(self.u.x.array)
 
 
-def newton(asm, stall_tol):
+def newton(asm, stall_tol, cap_exempt=None):
     return NewtonSolver(
         asm,
         MPI.COMM_SELF,
@@ -60,6 +62,7 @@ def newton(asm, stall_tol):
         residual_test=False,
         relative_stol=True,
         stall_tol=stall_tol,
+        cap_exempt=cap_exempt,
     )
 
 
@@ -92,3 +95,35 @@ def test_stall_tol_needs_a_capped_unknown():
         pytest.skip("a serial system")
     with pytest.raises(ValueError, match="stall_tol"):
         NewtonSolver(asm, MPI.COMM_SELF, np.empty(0, np.int64), DIRECT, stall_tol=1e-7)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="a serial system of two unknowns")
+def test_a_step_within_a_saturated_core_is_not_capped():
+    # u1 from -300 to -3000: saturated before and after, its row linear (as a core's);
+    # capped at 2 the whole step is scaled by 2/2700 and 60 iterations do not get there
+    asm = NoisyDiagonal([1.0, 1.0], [0.5, -3000.0], 0.0)
+    asm.u.x.array[:] = [0.4, -300.0]
+    assert not newton(asm, None).solve().converged
+    asm.u.x.array[:] = [0.4, -300.0]
+    result = newton(asm, None, cap_exempt=20.0).solve()
+    # one full (exact) step, then the increment test
+    assert result.converged and result.iterations == 2
+    np.testing.assert_allclose(asm.u.x.array, asm.target, rtol=1e-15)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="a serial system of two unknowns")
+def test_a_node_leaving_saturation_stays_capped():
+    # u1 from -300 to -5 leaves the core: the cap applies, 2 per iteration
+    asm = NoisyDiagonal([1.0, 1.0], [0.5, -5.0], 0.0)
+    asm.u.x.array[:] = [0.4, -300.0]
+    result = newton(asm, None, cap_exempt=20.0).solve()
+    assert not result.converged
+    assert asm.u.x.array[1] == pytest.approx(-300.0 + 2.0 * 60, rel=1e-12)
+
+
+def test_cap_exempt_needs_a_cap():
+    asm = NoisyDiagonal([1.0], [0.5], 0.0) if MPI.COMM_WORLD.size == 1 else None
+    if asm is None:
+        pytest.skip("a serial system")
+    with pytest.raises(ValueError, match="cap_exempt"):
+        NewtonSolver(asm, MPI.COMM_SELF, np.empty(0, np.int64), DIRECT, cap_exempt=20.0)

@@ -68,6 +68,7 @@ class NewtonSolver:
         relative_stol: bool = False,
         stall_tol: float | None = None,
         stall_window: int = 5,
+        cap_exempt: float | None = None,
     ):
         self.assembler, self.comm = assembler, comm
         self.bounded = np.asarray(bounded, dtype=np.int64)
@@ -94,6 +95,11 @@ class NewtonSolver:
         # can wander by 1e-7 … 3e-6 per iteration with ‖F‖ at rounding (1e-12) for
         # hundreds of iterations, never meeting stol, and ψ with it by ≤ 1.1e-10 at the
         # interface (R = 32, a = 0.3 on 81 920 cells, measured)
+        # capped entries that stay saturated, |u| > cap_exempt before and after the step
+        # with one sign, do not count towards the cap (None: all count)
+        if cap_exempt is not None and cap is None:
+            raise ValueError("cap_exempt applies to capped (w) unknowns: give capped and cap")
+        self.cap_exempt = cap_exempt
         if stall_tol is not None and stall_window < 2:
             raise ValueError(f"stall_window = {stall_window} must be at least 2")
         if stall_tol is not None and cap is None:
@@ -152,7 +158,7 @@ class NewtonSolver:
             delta = asm.du.array_r
             local = [np.max(np.abs(delta), initial=0.0)]
             if self.use_cap:  # the capped entries' maximum in the same reduction
-                local.append(np.max(np.abs(delta[self.capped]), initial=0.0))
+                local.append(np.max(np.abs(self._counted(u_arr, delta)), initial=0.0))
             if self.stall_tol is not None:  # the step in ψ = tanh w: sech² w |δw|
                 w = u_arr[self.capped]
                 e = np.exp(-2.0 * np.abs(w))
@@ -210,6 +216,17 @@ class NewtonSolver:
         )
 
     cap_mode = "scale"
+
+    def _counted(self, u_arr: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """The capped entries of δ that count towards the cap: all, or (``cap_exempt``)
+        those of entries not saturated on both ends of the step u → u − δ."""
+        part = delta[self.capped]
+        if self.cap_exempt is None:
+            return part
+        before = u_arr[self.capped]
+        after = before - part
+        deep = (np.abs(before) > self.cap_exempt) & (np.abs(after) > self.cap_exempt)
+        return part[~(deep & (np.sign(before) == np.sign(after)))]
 
     def _cap_increment(self, du, biggest: float) -> bool:
         """Cap the capped entries of δ at ``cap``: the whole δ scaled so that its

@@ -91,6 +91,14 @@ B_RAMP = 0.9
 # 81 920 cells: 1e-7 … 3e-6 in w, 1e-8 relative to max |w| = 385, and ≤ 1.1e-10 in ψ,
 # with ‖F‖ at 1e-12, measured)
 STALL_TOL = 1e-7
+# the cap on |δw| skips the nodes that stay in a saturated core through the step (|w|
+# above this before and after it, one sign): tanh w is ±1 to rounding there (1 − tanh 20
+# = 8.5e-18), their rows are linear (w − s(±1, x) − μ_s with the mass matrix) and
+# Newton's step is exact.  The state interpolated onto a halved mesh is off by
+# hundreds there (the consistent mass makes the core's w oscillate next to a contact);
+# capped, those nodes held every step to 2/4000 of Newton's (R = 64, a = 1, 163 840
+# cells from 81 920: no convergence in 740 iterations; 164 with this, measured)
+W_SATURATED = 20.0
 
 
 class SteadyStateError(RuntimeError):
@@ -389,6 +397,7 @@ class SteadySolver:
                     residual_test=False,
                     relative_stol=True,
                     stall_tol=STALL_TOL,
+                    cap_exempt=W_SATURATED,
                 )
             else:
                 self._newton = NewtonSolver(
