@@ -31,7 +31,8 @@ R = 32); the exact cell mean moves smoothly with the nodal values.  Both select 
 of the same one-parameter family of steady states (one per mean), whose means differ by
 the Gauss rule's error (:meth:`SteadySolver.mean_of` measures a state's mean as the
 constraint in use does).  Newton caps |δw| at
-:data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration and judges
+:data:`~fem_drum.formulations.entropy.W_INCREMENT_CAP` per iteration (nodes that stay
+beyond |w| = :data:`W_SATURATED` through a step exempt) and judges
 convergence on the increments, relative to max(1, max |w|), or at the rounding floor
 (:data:`STALL_TOL`, the ``stall_tol`` of :class:`~fem_drum.solver.newton.NewtonSolver`).
 No row of this system degenerates: in a saturated core the w rows are w − s − μ_s = 0
@@ -603,15 +604,40 @@ class BorderedAssembler:
         self.J = fpetsc.create_matrix(problem._J[0])
         self.Fvec = fpetsc.create_vector(problem._F[0])
         nloc = self.n + (1 if self.owns_mu else 0)
-        self.A = PETSc.Mat().createAIJ(((nloc, self.N + 1), (nloc, self.N + 1)), comm=comm)
-        self.A.setPreallocationNNZ((8, 8))
+        self.start = imap.local_range[0]
+        self._assemble_J()
+        self.A = PETSc.Mat().createAIJ(
+            ((nloc, self.N + 1), (nloc, self.N + 1)), nnz=self._nonzeros(nloc), comm=comm
+        )
         self.A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         self.A.setUp()
         self.b = PETSc.Vec().createMPI((nloc, self.N + 1), comm=comm)
         self.du = self.b.duplicate()
-        self.start = imap.local_range[0]
         self.ones = problem._ones.getArray(readonly=True)[: self.n].copy()
         self.jacobian()
+
+    def _nonzeros(self, nloc: int) -> tuple[np.ndarray, np.ndarray]:
+        """(diagonal-block, off-diagonal-block) nonzeros of each local row of the
+        bordered matrix: J's row and μ_s's column; on the last rank μ_s's row, one entry
+        per ψ/w dof.  Preallocated exactly: the constraint row filled in by
+        reallocation took O(N²) (on 1.31 million cells the first assembly had not
+        finished after 26 minutes)."""
+        ai, aj, _ = self.J.getValuesCSR()
+        lo, hi = self.start, self.start + nloc  # this rank's columns (as its rows)
+        inside = ((aj >= lo) & (aj < hi)).astype(PETSc.IntType)
+        diag = np.add.reduceat(inside, ai[:-1]) if aj.size else np.zeros(self.n, PETSc.IntType)
+        diag = diag + (1 if self.owns_mu else 0)  # μ_s's column N lies in the last block
+        off = np.diff(ai).astype(PETSc.IntType) + 1 - diag
+        if self.owns_mu:
+            diag = np.append(diag, self.n)
+            off = np.append(off, self.N - self.n)
+        return diag.astype(PETSc.IntType), off.astype(PETSc.IntType)
+
+    def _assemble_J(self):
+        self.J.zeroEntries()
+        for form in self.p._J:  # DOLFINx adds into the matrix (the same cell sparsity)
+            fpetsc.assemble_matrix(self.J, form)
+        self.J.assemble()
 
     def residual(self) -> PETSc.Vec:
         p = self.p
@@ -628,20 +654,24 @@ class BorderedAssembler:
         return self.b
 
     def jacobian(self) -> PETSc.Mat:
-        self.J.zeroEntries()
-        for form in self.p._J:  # DOLFINx adds into the matrix (the same cell sparsity)
-            fpetsc.assemble_matrix(self.J, form)
-        self.J.assemble()
+        self._assemble_J()
         A = self.A
         A.zeroEntries()
+        # J's owned rows (global columns) with μ_s's column −b appended to each row, set
+        # in one call; the constraint row (μ_s's, on the last rank) from every rank's
+        # owned columns in another.  (One setValues per entry: 0.77 s per Jacobian on
+        # 163 840 cells against 0.22 s, the same matrix, measured serially.)
         ai, aj, av = self.J.getValuesCSR()
+        ends = ai[1:]
+        indptr = ai + np.arange(self.n + 1, dtype=ai.dtype)
+        if self.owns_mu:  # every local row in the CSR: μ_s's row empty here
+            indptr = np.append(indptr, indptr[-1])
+        cols = np.insert(aj, ends, self.N)
+        vals = np.insert(av, ends, -self.ones)
         add = PETSc.InsertMode.ADD_VALUES
-        last = self.constraint_row()
-        for i in range(self.n):
-            row = self.start + i
-            A.setValues(row, aj[ai[i] : ai[i + 1]], av[ai[i] : ai[i + 1]], addv=add)
-            A.setValue(row, self.N, -self.ones[i], addv=add)
-            A.setValue(self.N, row, -last[i], addv=add)
+        A.setValuesCSR(indptr, cols, vals, addv=add)
+        owned = np.arange(self.start, self.start + self.n, dtype=PETSc.IntType)
+        A.setValues([self.N], owned, -self.constraint_row(), addv=add)
         A.assemble()
         return A
 
