@@ -533,13 +533,9 @@ def test_the_bordered_factorisation_has_the_workspace_it_needs(comm):
     (INFOG(1) = −9, short by 246 entries: the KSP failed, and with it the continuation
     from zero drive at R = 16, a = 1).  ``DIRECT`` gives MUMPS 100 % more workspace
     than it estimates (ICNTL(14)): the first Newton iteration's solve succeeds."""
-    sc = Scene(
-        domain=Domain(R=16.0, nx=5120),
-        model=Model(a=1.0, b=B, formulation="entropy"),
-        initial=Initial(mean=0.0, amplitude=0.0),
-    )
-    p = SteadySolver(sc, comm, unknown="w")
+    p = SteadySolver(scene(a=1.0, R=16.0, h=0.00625), comm, unknown="w")  # 5120 cells
     try:
+        assert p.V.dofmap.index_map.size_global == 5121
         p._reset(0.0)
         p._scale_drive(p.parameters(), 1.0 / 512)
         result = p._newton_solve(0.0, 1e-11, 1)
