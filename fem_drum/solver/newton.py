@@ -95,16 +95,16 @@ class NewtonSolver:
         # can wander by 1e-7 … 3e-6 per iteration with ‖F‖ at rounding (1e-12) for
         # hundreds of iterations, never meeting stol, and ψ with it by ≤ 1.1e-10 at the
         # interface (R = 32, a = 0.3 on 81 920 cells, measured)
-        # capped entries that stay saturated, |u| > cap_exempt before and after the step
-        # with one sign, do not count towards the cap (None: all count)
-        if cap_exempt is not None and cap is None:
-            raise ValueError("cap_exempt applies to capped (w) unknowns: give capped and cap")
-        self.cap_exempt = cap_exempt
         if stall_tol is not None and stall_window < 2:
             raise ValueError(f"stall_window = {stall_window} must be at least 2")
         if stall_tol is not None and cap is None:
             raise ValueError("stall_tol applies to capped (w) unknowns: give capped and cap")
         self.stall_tol, self.stall_window = stall_tol, int(stall_window)
+        # capped entries that stay saturated, |u| > cap_exempt before and after the step
+        # with one sign, do not count towards the cap (None: all count)
+        if cap_exempt is not None and cap is None:
+            raise ValueError("cap_exempt applies to capped (w) unknowns: give capped and cap")
+        self.cap_exempt = cap_exempt
         if jacobian not in ("every_iteration", "once_per_step"):
             raise ValueError(f"jacobian = {jacobian!r}: 'every_iteration' or 'once_per_step'")
         # "once_per_step": chord Newton — J assembled and factorised at the first

@@ -614,7 +614,7 @@ class BorderedAssembler:
         self.b = PETSc.Vec().createMPI((nloc, self.N + 1), comm=comm)
         self.du = self.b.duplicate()
         self.ones = problem._ones.getArray(readonly=True)[: self.n].copy()
-        self.jacobian()
+        self._fill()  # from the J just assembled
 
     def _nonzeros(self, nloc: int) -> tuple[np.ndarray, np.ndarray]:
         """(diagonal-block, off-diagonal-block) nonzeros of each local row of the
@@ -655,6 +655,10 @@ class BorderedAssembler:
 
     def jacobian(self) -> PETSc.Mat:
         self._assemble_J()
+        return self._fill()
+
+    def _fill(self) -> PETSc.Mat:
+        """The bordered matrix from the assembled J and the current constraint row."""
         A = self.A
         A.zeroEntries()
         # J's owned rows (global columns) with μ_s's column −b appended to each row, set
