@@ -75,7 +75,8 @@ def sweep(
     with nothing to walk from, Newton with continuation) is tried again on h/2, h/4, …
     while the mesh has at most ``max_cells`` cells (R = 64, a = 0.3: found on
     h = 0.003125, not on 0.0125).  ``method``: how λ₀ is computed (``resolved_point``:
-    "auto" takes the saturated cores as walls where there are any)."""
+    "auto" places the contacts of cores that saturate far enough, takes the other
+    saturated cores as walls, the pencil elsewhere)."""
     rows = []
     for i, R in enumerate(R_values):
         guess, a_prev = (guess if i == 0 else None), None
@@ -146,6 +147,8 @@ def sweep(
                     "lambda0_coarser": r.lambda0[-2] if len(r.lambda0) > 1 else np.nan,
                     "lambda0_spread": r.spread if r.lambda0_placed else np.nan,
                     "walls": float(r.method == "walls"),
+                    "contacts": float(r.method == "contacts"),
+                    "contact_cells": r.contact_cells or np.nan,
                     "lambda0_pencil": r.lambda0_pencil,
                     "lambda0_walls": r.lambda0_walls,
                     "k_cut": d.k_cut,
@@ -208,7 +211,8 @@ def missing(R, a, seconds, name="no steady state found"):
     row = dict.fromkeys(
         ["h", "cells", "lambda0", "lambda0_coarser", "lambda0_spread", "k_cut", "k_star"], nan
     )
-    row.update(dict.fromkeys(["walls", "lambda0_pencil", "lambda0_walls"], nan))
+    row.update(dict.fromkeys(["walls", "contacts", "contact_cells"], nan))
+    row.update(dict.fromkeys(["lambda0_pencil", "lambda0_walls"], nan))
     more = ["wavelength", "sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"]
     row.update(dict.fromkeys(more, nan))
     index = REGIMES.index(name) if name in REGIMES else -1
@@ -307,6 +311,8 @@ def regime_grid(rows) -> str:
             extra = [] if r["h"] >= 0.1 else [f"h = {r['h']:g}"]
             if r.get("walls", 0) == 1:
                 extra.append("walls")
+            if r.get("contacts", 0) == 1:
+                extra.append("contacts")
             if not r["resolved"]:
                 extra.append("limit")
             if "bands" in name:
@@ -381,9 +387,10 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
     )
     parser.add_argument(
         "--lambda0",
-        choices=("auto", "pencil", "walls"),
+        choices=("auto", "pencil", "walls", "contacts"),
         default="auto",
-        help="how λ₀ is computed: auto = the saturated cores as walls where there are any",
+        help="how λ₀ is computed: auto = contacts placed where the cores saturate far "
+        "enough, walls at other saturated cores, the pencil elsewhere",
     )
     parser.add_argument("--figures", action="store_true", help="copy figures to docs/figures")
     parser.add_argument("--R", type=float, nargs="+", help="drum radii (default 2 … 64)")
@@ -481,7 +488,8 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             write_columns(data / "wavelength.csv", wl_cols, comm)
     if comm.rank == 0:
         keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
-        keys += ["lambda0_spread", "walls", "lambda0_pencil", "lambda0_walls"]
+        keys += ["lambda0_spread", "walls", "contacts", "contact_cells"]
+        keys += ["lambda0_pencil", "lambda0_walls"]
         keys += ["wavelength", "sigma_star", "mu", "w_centre", "max_jump_w", "seconds"]
         fmt = {
             "h": "{:.4g}",
@@ -490,6 +498,8 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             "lambda0_coarser": "{:+.4g}",
             "lambda0_spread": "{:.3g}",
             "walls": "{:.0f}",
+            "contacts": "{:.0f}",
+            "contact_cells": "{:.0f}",
             "lambda0_pencil": "{:+.4g}",
             "lambda0_walls": "{:+.4g}",
             "wavelength": "{:.4g}",

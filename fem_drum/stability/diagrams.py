@@ -185,10 +185,13 @@ class ResolvedPoint:
     w_centre: float  # w_s(0) (ψ_s(0) = tanh of it)
     # λ₀ on the last mesh's cell count + 1, + 2, + 3 (``placements``; empty if not tried)
     lambda0_placed: list = dataclasses.field(default_factory=list)
-    # how λ₀ was computed on the last mesh ("pencil" or "walls"), and both there
+    # how λ₀ was computed on the last mesh ("pencil", "walls" or "contacts"), and the
+    # pencil's and the walls' there
     method: str = "pencil"
     lambda0_pencil: float = float("nan")
     lambda0_walls: float = float("nan")
+    # "contacts": the cells of the contact-fitted mesh λ₀ settled on (0 otherwise)
+    contact_cells: int = 0
 
     @property
     def spread(self) -> float:
@@ -259,11 +262,14 @@ def resolved_point(
     ``placements = 0``: the halving test alone.
 
     ``method``: how λ₀ is computed (:attr:`RadialStability.lambda0_method`); "auto"
-    takes the saturated cores as walls where the state has one (with ~100 nodes or more
-    across an interface its λ₀ spreads far less over placements, docs/stability.md
-    "λ₀ with walls"), the pencil elsewhere.  ``walls_rates=False``: where λ₀ came from
-    the walls and is positive, the last mesh's dispersion solves no eigenproblem of the
-    pencil (σ and the radial rate NaN; the regime "radial only" follows from λ₀ > 0,
+    places the contacts where every core saturates far enough (w ≥
+    :data:`~fem_drum.stability.contact.W_MIN`: λ₀ on contact-fitted meshes, which must
+    settle too, ``contact_cells``; docs/stability.md "Contacts placed"), takes the
+    saturated cores as walls where a core does not (with ~100 nodes or more across an
+    interface its λ₀ spreads far less over placements, "λ₀ with walls"), the pencil
+    elsewhere.  ``walls_rates=False``: where λ₀ came from the walls or the contacts and
+    is positive, the last mesh's dispersion solves no eigenproblem of the pencil (σ and
+    the radial rate NaN; the regime "radial only" follows from λ₀ > 0,
     :meth:`RadialStability.dispersion`): those rates are the w pencil's, whose
     saturated spectra are the ones that do not converge (R = 32, a = 0.3 on 163 840
     cells)."""
@@ -294,9 +300,14 @@ def resolved_point(
             ]
             _log.info(f"a = {a:g}, R = {R:g}: λ₀ on {cells} + 1 … {placements} cells: {placed}")
             done = agree([lams[-1], *placed])
+        fitted = None
+        if prob.lambda0_used() == "contacts":
+            # λ₀ on the fitted meshes must have settled too
+            fitted = prob.contacts()
+            done = done and fitted.converged
         if done or 2 * cells > max_cells:
             used = prob.lambda0_used()
-            rates = walls_rates or used != "walls" or not lams[-1] > LAMBDA_TOL
+            rates = walls_rates or used == "pencil" or not lams[-1] > LAMBDA_TOL
             d = prob.dispersion(points=points, rates=rates)
             # the other method's λ₀ on this mesh (the walls' only where a core saturates)
             pencil = lams[-1] if used == "pencil" else prob.lambda0_pencil()
@@ -318,6 +329,7 @@ def resolved_point(
                 method=used,
                 lambda0_pencil=pencil,
                 lambda0_walls=walls,
+                contact_cells=fitted.cells[-1] if fitted else 0,
             )
         prob.destroy()
         h /= 2

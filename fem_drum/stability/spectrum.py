@@ -50,6 +50,7 @@ matrix is not a product); the pencil is then an approximation of the same order.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -62,7 +63,14 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem_drum.formulations.entropy import sech2
+from fem_drum.log import get_logger
 from fem_drum.scene import Scene
+from fem_drum.stability.contact import (
+    ContactLambda0,
+    ContactSolveError,
+    ContactSolver,
+    resolved_lambda0,
+)
 from fem_drum.stability.steady import SteadySolver
 from fem_drum.stability.walls import has_core, wall_lambda0
 
@@ -74,12 +82,13 @@ REGIMES = (
     "radially unstable",
     "no steady state found",  # e.g. saturation: 1 − |ψ_s| below double precision
 )
+_log = get_logger("stability.spectrum")
 EPS_PREFIX = "fem_drum_eps_"
 # entropy variable: sech² w_s and the mobility no smaller than this in the pencil (below
 # it, i.e. |w_s| > 320, they would underflow to 0 and leave zero rows)
 MOBILITY_FLOOR = 1e-280
 # how λ₀ is computed (RadialStability.lambda0_method)
-LAMBDA0_METHODS = ("pencil", "walls", "auto")
+LAMBDA0_METHODS = ("pencil", "walls", "contacts", "auto")
 # λ₀ within this of 0 counts as 0 (marginal: b = 1 at a = 0), rates likewise
 LAMBDA_TOL = 1e-9
 
@@ -308,8 +317,10 @@ class RadialStability(SteadySolver):
     def lambda0_method(self) -> str:
         """How :meth:`lambda0` (and so k_c and the regime) is computed: "pencil" (the
         eigenproblem in the state's own unknown, the default), "walls" (the saturated
-        cores as walls, :meth:`lambda0_walls`) or "auto" (walls where the state has a
-        saturated core, :meth:`saturated`, else the pencil)."""
+        cores as walls, :meth:`lambda0_walls`), "contacts" (walls at contacts placed by
+        a contact-fitted steady state, :meth:`lambda0_contacts`) or "auto" (contacts
+        where the state's cores saturate far enough for them, walls where it has a
+        core that does not, :meth:`saturated`, else the pencil)."""
         return self._lambda0_method
 
     @lambda0_method.setter
@@ -326,13 +337,65 @@ class RadialStability(SteadySolver):
 
     def lambda0(self) -> float:
         """λ_min of H = f″(ψ_s) − ∂²ₓ with ∂ₓ = 0 at the walls, by :attr:`lambda0_method`."""
-        return self.lambda0_walls() if self.lambda0_used() == "walls" else self.lambda0_pencil()
+        used = self.lambda0_used()
+        if used == "contacts":
+            return self.lambda0_contacts()
+        return self.lambda0_walls() if used == "walls" else self.lambda0_pencil()
 
     def lambda0_used(self) -> str:
-        """The method :meth:`lambda0` takes for the current state: "auto" resolved."""
+        """The method :meth:`lambda0` takes for the current state: "auto" resolved
+        (contacts where :meth:`contacts` succeeds, walls where the state saturates
+        otherwise, else the pencil)."""
         if self._lambda0_method == "auto":
-            return "walls" if self.saturated() else "pencil"
+            if not self.saturated():
+                return "pencil"
+            try:
+                self.contacts()
+            except (ContactSolveError, ValueError) as exc:
+                _log.info(f"λ₀ by walls: no contact-fitted state ({exc})")
+                return "walls"
+            return "contacts"
         return self._lambda0_method
+
+    def _numpy_drive(self):
+        """s(ψ, x) and ∂s/∂ψ at the current parameters, NumPy (real or complex)."""
+        p, phys = self.parameters(), self.physics
+        fixed = dataclasses.replace(phys, live=frozenset(), **p)
+
+        def s_prime(xq, psi):
+            return fixed.drive(psi + 1j * 1e-30, xq).imag / 1e-30
+
+        return fixed, s_prime
+
+    def contacts(self) -> ContactLambda0:
+        """The state's contact-fitted counterpart (:mod:`fem_drum.stability.contact`:
+        the cores ψ = ±1, the contacts unknowns, P1 in ψ on the free regions) and its
+        λ₀ (walls at those contacts) on fitted meshes halved until λ₀ settles; cached
+        for the current state.  Raises :class:`~fem_drum.stability.contact.
+        ContactSolveError` (or ValueError) where the state has no core or a core whose
+        w falls below :data:`~fem_drum.stability.contact.W_MIN`.  NumPy on the
+        gathered nodal values: every rank computes the same."""
+        self._require_state()
+        cached = getattr(self, "_contacts", None)
+        if cached is not None and cached[0] is self.state:
+            if isinstance(cached[1], Exception):
+                raise cached[1]
+            return cached[1]
+        fixed, s_prime = self._numpy_drive()
+        x, w = self.gather_unknown()
+        solver = ContactSolver(fixed.drive, self.physics.interval, self.state.mean)
+        try:
+            out = resolved_lambda0(solver, x, w, self.state.mu, s_prime)
+        except (ContactSolveError, ValueError) as exc:
+            self._contacts = (self.state, exc)
+            raise
+        self._contacts = (self.state, out)
+        return out
+
+    def lambda0_contacts(self) -> float:
+        """λ₀ with walls at the contacts of the contact-fitted state (:meth:`contacts`):
+        no dependence on where the contacts fall among this mesh's nodes."""
+        return self.contacts().value
 
     def lambda0_pencil(self) -> float:
         """λ₀ of the pencil in the state's unknown (symmetric in ψ; H_w η = λ S η in w;
