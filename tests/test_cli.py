@@ -373,6 +373,32 @@ def test_stability_table_plot_and_rank_independence(tmp_path):
     assert np.allclose(results[None], results[2], rtol=1e-8, atol=1e-12)
 
 
+def test_stability_places_the_contacts_of_a_saturated_drum(tmp_path):
+    """R = 8, a = 1 (cores with w up to 80): λ₀ from the contact-fitted state, its nodes in
+    contacts.csv with ψ = ±1 at the contacts, the same on two ranks; the regime from it."""
+    scene = write_scene(
+        tmp_path / "s.toml",
+        "[domain]\nR = 8.0\nh = 0.025\n[model]\na = 1.0\nb = 0.9\n"
+        "[initial]\nmean = 0.0\namplitude = 0.0\n",
+    )
+    found = {}
+    for ranks in (None, 2):
+        out = tmp_path / f"stab{ranks or 1}"
+        proc = fem_drum("stability", scene, "-o", out, "--points", 4, ranks=ranks, check=True)
+        assert "contacts placed: x_c = " in proc.stdout and "radial only" in proc.stdout
+        lam = float(proc.stdout.split("λ_min(f″ − ∂²ₓ)")[1].split()[0])
+        with open(out / "contacts.csv") as fh:
+            rows = [(int(r["region"]), float(r["x"]), float(r["psi"])) for r in csv.DictReader(fh)]
+        ends = [psi for i, (k, _, psi) in enumerate(rows) if i == 0 or rows[i - 1][0] != k]
+        assert all(abs(p) == 1.0 for p in ends)
+        found[ranks] = (lam, rows)
+    # the same discrete state: serial and parallel element states differ by rounding,
+    # the fitted Newton stops below 1e-12 in ψ and x_c (its tolerance)
+    (lam1, rows1), (lam2, rows2) = found[None], found[2]
+    assert lam1 == lam2 and len(rows1) == len(rows2) and lam1 > 0
+    assert np.allclose(np.array(rows1), np.array(rows2), rtol=0, atol=1e-11)
+
+
 @pytest.mark.parametrize("extra", [["--set", "model.a=nan"], ["--points", "2"]])
 def test_stability_bad_input_exits_2(tmp_path, extra):
     out = tmp_path / "stab"

@@ -22,10 +22,19 @@ def add_parser(subparsers) -> None:
         "-o", "--out", default="out/stability", help="folder for dispersion.csv/.png, profile.csv"
     )
     parser.add_argument("--points", type=int, default=24, help="wavenumbers sampled (default 24)")
+    parser.add_argument(
+        "--lambda0",
+        choices=("auto", "pencil", "walls", "contacts"),
+        default="auto",
+        help="how λ₀ (and so k_c and the regime) is computed: auto (default) places the "
+        "contacts of cores that saturate far enough, takes other saturated cores as walls, "
+        "the pencil elsewhere",
+    )
     parser.set_defaults(func=run, petsc=True)
 
 
 def run(args) -> int:
+    import numpy as np
     from mpi4py import MPI
 
     from fem_drum import stability
@@ -36,7 +45,7 @@ def run(args) -> int:
     if not 4 <= args.points <= 10_000:  # one eigenproblem each
         raise SceneError(f"--points {args.points}: 4 to 10000 wavenumbers")
     comm = MPI.COMM_WORLD
-    problem = stability.RadialStability(scene, comm)
+    problem = stability.RadialStability(scene, comm, lambda0_method=args.lambda0)
     try:
         problem.steady_state()
     except stability.SteadyStateError as exc:
@@ -60,12 +69,30 @@ def run(args) -> int:
     if d.unknown != "psi":  # the unknown itself (ψ_s rounds to ±1 in saturated cores)
         profile = {"x": d.x, "psi_s": d.psi_s, f"{d.unknown}_s": d.unknown_s, "phi": d.phi}
     write_columns(out / "profile.csv", profile, comm)
+    used = problem.lambda0_used()
+    if used == "contacts":  # the contact-fitted state: its nodes, ψ, and where its cores are
+        fitted = problem.contacts().state
+        xs = [x for x, _ in fitted.regions]
+        ps = [p for _, p in fitted.regions]
+        regions = [np.full(x.size, i) for i, x in enumerate(xs)]
+        cols = {
+            "region": np.concatenate(regions),
+            "x": np.concatenate(xs),
+            "psi": np.concatenate(ps),
+        }
+        write_columns(out / "contacts.csv", cols, comm)
     if comm.rank == 0:
         from fem_drum import viz
 
         if moved:
             log.info("the Newton state was radially unstable: followed the dynamics off it")
         print("\n".join(lines))
+        if used != "pencil" and d.lambda0 > 0 and np.nanmax(d.sigma, initial=-np.inf) > 0:
+            log.warning(
+                f"λ₀ by {used} is positive, so no axial mode grows, but the w pencil on "
+                f"this mesh has σ up to {np.nanmax(d.sigma):+.3g}: its saturated rates are "
+                "not resolved (docs/stability.md)"
+            )
         title = f"{Path(args.scene).name}: {d.regime}"
         viz.save(viz.dispersion_figure(d, title, modes), out / "dispersion.png")
         log.info(f"wrote {out}/dispersion.csv, profile.csv, dispersion.png")

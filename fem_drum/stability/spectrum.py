@@ -383,6 +383,8 @@ class RadialStability(SteadySolver):
             return cached[1]
         fixed, s_prime = self._numpy_drive()
         x, w = self.gather_unknown()
+        if not self.entropy:
+            w = np.arctanh(np.clip(w, -1.0 + 1e-16, 1.0 - 1e-16))
         solver = ContactSolver(fixed.drive, self.physics.interval, self.state.mean)
         try:
             out = resolved_lambda0(solver, x, w, self.state.mu, s_prime)

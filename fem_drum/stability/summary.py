@@ -40,9 +40,15 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
     lines += [
         f"necessary cond.   max_x [b + a q − 1/(1 − ψ_s²)] = {d.condition:+.6g} "
         f"({'holds' if d.condition > 0 else 'fails'})",
-        f"radial stability  rightmost k = 0 rate {d.radial_rate:+.6g}",
+        f"radial stability  rightmost k = 0 rate {d.radial_rate:+.6g}"
+        + (
+            " (not found by the pencil; λ₀ > 0: no radial mode grows)"
+            if np.isnan(d.radial_rate) and d.lambda0 > 0
+            else ""
+        ),
         f"λ_min(f″ − ∂²ₓ)   {d.lambda0:+.6g}"
-        + (f" → band edge k_c = {d.k_cut:.6g}" if d.k_cut else ""),
+        + (f" → band edge k_c = {d.k_cut:.6g}" if d.k_cut else "")
+        + _lambda0_source(problem),
         f"long waves        dμ_s/dmean = {d.mu_slope:+.6g}, σ/k² → {d.long_wave_slope:+.6g}",
     ]
     if d.k_cut > 0:
@@ -64,3 +70,20 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
         lines.append("   k          σ_max(k)")
         lines.extend(f"  {k:9.5f}  {s:+.6g}" for k, s in zip(d.k, d.sigma))
     return lines
+
+
+def _lambda0_source(problem: RadialStability) -> str:
+    """How λ₀ was computed, where it is not the pencil's."""
+    used = problem.lambda0_used()
+    if used == "walls":
+        return " (saturated cores as walls)"
+    if used != "contacts":
+        return ""
+    fitted = problem.contacts()
+    st = fitted.state
+    places = ", ".join(f"{x:+.8g}" for x in st.contacts)
+    return (
+        f" (contacts placed: x_c = {places}; μ_s = {st.mu:.10g} on {st.cells} fitted cells"
+        + ("" if fitted.converged else ", not settled")
+        + ")"
+    )
