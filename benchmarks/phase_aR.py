@@ -149,6 +149,7 @@ def sweep(
                     "walls": float(r.method == "walls"),
                     "contacts": float(r.method == "contacts"),
                     "contact_cells": r.contact_cells or np.nan,
+                    "mu_contacts": r.contact_mu,
                     "lambda0_pencil": r.lambda0_pencil,
                     "lambda0_walls": r.lambda0_walls,
                     "k_cut": d.k_cut,
@@ -211,7 +212,7 @@ def missing(R, a, seconds, name="no steady state found"):
     row = dict.fromkeys(
         ["h", "cells", "lambda0", "lambda0_coarser", "lambda0_spread", "k_cut", "k_star"], nan
     )
-    row.update(dict.fromkeys(["walls", "contacts", "contact_cells"], nan))
+    row.update(dict.fromkeys(["walls", "contacts", "contact_cells", "mu_contacts"], nan))
     row.update(dict.fromkeys(["lambda0_pencil", "lambda0_walls"], nan))
     more = ["wavelength", "sigma_star", "radial_rate", "mu", "w_centre", "max_jump_w"]
     row.update(dict.fromkeys(more, nan))
@@ -490,7 +491,8 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
         keys = ["R", "a", "regime_name", "h", "resolved", "lambda0", "lambda0_coarser"]
         keys += ["lambda0_spread", "walls", "contacts", "contact_cells"]
         keys += ["lambda0_pencil", "lambda0_walls"]
-        keys += ["wavelength", "sigma_star", "mu", "w_centre", "max_jump_w", "seconds"]
+        keys += ["wavelength", "sigma_star", "mu", "mu_contacts", "w_centre", "max_jump_w"]
+        keys += ["seconds"]
         fmt = {
             "h": "{:.4g}",
             "resolved": "{:.0f}",
@@ -505,6 +507,7 @@ def main(argv=None, comm: MPI.Comm = MPI.COMM_WORLD):
             "wavelength": "{:.4g}",
             "sigma_star": "{:.3g}",
             "mu": "{:.6g}",
+            "mu_contacts": "{:.10g}",
             "w_centre": "{:.4g}",
             "max_jump_w": "{:.3g}",
             "seconds": "{:.1f}",

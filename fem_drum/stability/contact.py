@@ -318,6 +318,11 @@ class ContactSolver:
             if not np.all(np.isfinite(delta)):
                 raise ContactSolveError(f"contact-fitted Newton: a singular system at step {it}")
             alpha = self._step_length(xc, psis, delta, numbering, n_free)
+            if alpha < 1e-12:  # a free node at ±1 to rounding, pushed on
+                raise ContactSolveError(
+                    f"contact-fitted Newton blocked at step {it}: a free node reached ±1 "
+                    "to rounding (the state saturates where the fitted mesh has no contact)"
+                )
             for k, psi in enumerate(psis):
                 ok = numbering[k] >= 0
                 psi[ok] += alpha * delta[numbering[k][ok]]

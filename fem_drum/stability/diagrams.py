@@ -190,8 +190,10 @@ class ResolvedPoint:
     method: str = "pencil"
     lambda0_pencil: float = float("nan")
     lambda0_walls: float = float("nan")
-    # "contacts": the cells of the contact-fitted mesh λ₀ settled on (0 otherwise)
+    # "contacts": the cells of the contact-fitted mesh λ₀ settled on (0 otherwise) and
+    # μ_s of the fitted state there
     contact_cells: int = 0
+    contact_mu: float = float("nan")
 
     @property
     def spread(self) -> float:
@@ -259,7 +261,11 @@ def resolved_point(
     two, … more cells (nearly the same h, the nodes near x = ±R/2 moved by fractions
     of a cell), and the point is resolved only if all of them agree to ``tol`` with
     the same sign (``lambda0_placed``, ``spread``); else halving goes on.
-    ``placements = 0``: the halving test alone.
+    ``placements = 0``: the halving test alone.  Where λ₀ comes from the contact-
+    fitted state (below) the placements are not tried: its nodes follow the contacts,
+    and the element state on h and h/2 is only Newton's start there (R = 8, a = 1:
+    the same λ₀ to 3e-6 from 1280, 1281 and 2560 cells, where the walls on those
+    element states give +1.03, +1.07, +1.41).
 
     ``method``: how λ₀ is computed (:attr:`RadialStability.lambda0_method`); "auto"
     places the contacts where every core saturates far enough (w ≥
@@ -293,7 +299,9 @@ def resolved_point(
 
         done = len(lams) > 1 and agree(lams[-2:])
         placed = []
-        if done and placements:
+        # the fitted state sees the element nodes only as Newton's start (two starts
+        # above): no placements needed where λ₀ comes from it
+        if done and placements and prob.lambda0_used() != "contacts":
             placed = [
                 _lambda0_on(scene, a, b, cells + j, comm, guess, method)
                 for j in range(1, placements + 1)
@@ -330,6 +338,7 @@ def resolved_point(
                 lambda0_pencil=pencil,
                 lambda0_walls=walls,
                 contact_cells=fitted.cells[-1] if fitted else 0,
+                contact_mu=fitted.state.mu if fitted else float("nan"),
             )
         prob.destroy()
         h /= 2
