@@ -268,3 +268,22 @@ def test_lambda0_placements_writes_both_lambda0_per_mesh(tmp_path):
     walls = [float(r["lambda0_walls"]) for r in rows]
     assert all(math.isfinite(v) for v in pencil + walls)
     assert abs(walls[0] - pencil[0]) < 0.05 * max(1.0, abs(pencil[0]))
+
+
+def test_contacts_convergence_writes_both_states(tmp_path):
+    """``contacts_convergence.py`` at R = 8, a = 1: the element states on N and N + 1
+    cells, the fitted state on halved meshes (μ_s changes shrink by about 4 per halving,
+    order 2) and the figure."""
+    out = tmp_path / "c"
+    script = [sys.executable, str(REPO / "benchmarks" / "contacts_convergence.py")]
+    args = ["--R", "8", "--a", "1", "--cells", "1280", "--halvings", "3", "--out", str(out)]
+    subprocess.run(script + args, check=True, cwd=REPO, capture_output=True)
+    with open(out / "elements.csv") as fh:
+        elements = list(csv.DictReader(fh))
+    with open(out / "fitted.csv") as fh:
+        fitted = list(csv.DictReader(fh))
+    assert [int(float(r["cells"])) for r in elements] == [1280, 1281]
+    mu = [float(r["mu"]) for r in fitted]
+    changes = [abs(b - a) for a, b in zip(mu, mu[1:])]
+    assert len(changes) == 3 and all(3.0 < p / q < 5.0 for p, q in zip(changes, changes[1:]))
+    assert (out / "contacts_convergence.png").stat().st_size > 10_000
