@@ -386,6 +386,9 @@ def test_stability_places_the_contacts_of_a_saturated_drum(tmp_path):
         out = tmp_path / f"stab{ranks or 1}"
         proc = fem_drum("stability", scene, "-o", out, "--points", 4, ranks=ranks, check=True)
         assert "contacts placed: x_c = " in proc.stdout and "radial only" in proc.stdout
+        assert "(each free region: no current through the cores)" in proc.stdout
+        with open(out / "dispersion.csv") as fh:  # the fitted state's rates, λ₀ > 0
+            assert all(float(r["sigma"]) < 0 for r in csv.DictReader(fh))
         lam = float(proc.stdout.split("λ_min(f″ − ∂²ₓ)")[1].split()[0])
         with open(out / "contacts.csv") as fh:
             rows = [(int(r["region"]), float(r["x"]), float(r["psi"])) for r in csv.DictReader(fh)]

@@ -142,6 +142,49 @@ def test_without_a_core_it_is_the_psi_problem():
     assert fitted.value == pytest.approx(pencil, abs=2e-5)
 
 
+def test_axial_rates_without_a_core_are_the_pencils():
+    # R = 4, a = 0.03 (bands): the fitted rates (one region, natural ends, P1 on 64
+    # cells) against the w pencil's on 320 cells: both O(h²), measured 4.9e-5 relative
+    # at k = 0.1 and 6.7e-6 at k = 0.5
+    p = RadialStability(scene(4.0, 0.03, 320), unknown="w", lambda0_method="contacts")
+    try:
+        p.steady_state()
+        fitted = p.contacts().state
+        _, s_prime = p._numpy_drive()
+        pairs = [(p.sigma_max(k), fitted.sigma(k, s_prime)) for k in (0.1, 0.2735, 0.5)]
+    finally:
+        p.destroy()
+    for pencil, fit in pairs:
+        assert fit == pytest.approx(pencil, rel=2e-4)
+    assert pairs[0][1] > 0 > pairs[2][1]  # the band window's edge lies between
+    with pytest.raises(ValueError, match="need k > 0"):
+        fitted.sigma(0.0, s_prime)
+
+
+def test_axial_rates_of_a_saturated_state_settle_under_refinement(r8):
+    # R = 8, a = 1: σ(k) < 0 (λ₀ > 0), converging over halvings of the fitted mesh
+    # (σ(0.3) = −8.78e-2, −8.55e-2, −8.49e-2, … −8.460e-2 on 32 … 1024 cells); with ν = 0
+    # at the contacts instead, a spurious mode made σ(0.3) ∝ h (−3.26, −1.55, −0.79)
+    solver, states, s_prime = halvings(r8, 3, cells_across=16)
+    k = 0.3
+    values = [st.sigma(k, s_prime) for st in states]
+    assert all(v < 0 for v in values)
+    d = np.abs(np.diff(values))
+    assert np.all(d[1:] < 0.6 * d[:-1]), values
+    assert abs(values[-1] - values[-2]) < 0.01 * abs(values[-1])
+
+
+def test_long_waves_of_a_saturated_state_keep_each_regions_mass(r8):
+    # the cores carry no current: as k → 0, σ/k² tends to each free region's own
+    # −∫M / ∫H⁻¹1 (R = 16, a = 1: −0.90151 at k = 0.01 against −0.90147), at O(k²)
+    fixed, s_prime = r8["drive"]
+    st = r8["fitted"].state
+    slope = max(st.long_wave_slopes(s_prime))
+    assert slope < 0
+    for k in (0.01, 0.02):
+        assert st.sigma(k, s_prime) / k**2 == pytest.approx(slope, rel=20 * k**2)
+
+
 def test_a_soft_core_falls_back_to_walls(comm):
     # R = 4, a = 1: a core, but its w falls below W_MIN = 20 towards its contacts; the
     # fitted state (ψ = ±1 there) does not apply, and auto takes the walls

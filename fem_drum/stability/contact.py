@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -51,6 +52,8 @@ W_MIN = 20.0
 CONTACT_STEP = 2.0
 # a step keeps 1 − |ψ| ≥ this fraction of its value at each free node
 TO_THE_BOUNDARY = 0.1
+# free regions up to this many nodes get their axial rates (ContactState.sigma) densely
+SIGMA_DENSE_MAX = 3000
 # the complex step
 _EPS = 1e-30
 
@@ -72,6 +75,8 @@ class ContactState:
     iterations: int = 0
     core_margin: float = float("nan")
     history: list = field(default_factory=list)
+    # each region's (left, right): the index of the contact at that end, None at a wall
+    layout: list = field(default_factory=list)
 
     @property
     def cells(self) -> int:
@@ -97,6 +102,89 @@ class ContactState:
             A, M, floor = _region_matrices(region, s_prime)
             values.append(_smallest(A, M, floor))
         return min(values)
+
+    def long_wave_slopes(self, s_prime) -> list[float]:
+        """lim σ/k² as k → 0 on each free region: −∫ M / ∫ H⁻¹1 (walls at the contacts).
+        The cores carry no current, so each region keeps its own mass: ν tends to a
+        constant on it, φ to H⁻¹ of it (the whole drum's −⟨M⟩ dμ_s/d(mean) does not
+        apply)."""
+        out = []
+        for region in self.free_regions():
+            A, M0, _ = _region_matrices(region, s_prime)
+            one = np.ones(A.shape[0])
+            u = spla.spsolve(A.tocsc(), M0 @ one)
+            t, wq = np.polynomial.legendre.leggauss(4)
+            t = 0.5 * (t + 1.0)
+            h = np.diff(region.x)
+            gq = region.g[:-1, None] * (1 - t) + region.g[1:, None] * t
+            mobility = float(((gq * gq) * 0.5 * h[:, None] * wq[None, :]).sum())
+            out.append(-mobility / float(one @ (M0 @ u)))
+        return out
+
+    def sigma(self, k: float, s_prime) -> float:
+        """σ_max(k) of the axial mode e^{iky} about this state, k > 0, on each free region
+        (the cores have no mobility, the contacts are walls for δψ):
+
+            σ ∫ φ v = −∫ M ν′v′ − k² ∫ M ν v      for every v in V,
+            ∫ ν z = ∫ φ′z′ + ∫ (f″ + k²) φ z       for every z in V₀,
+
+        M = g_h² = 1 − ψ_s², φ in V₀ (P1, 0 at the contacts), ν in V (P1, free at the
+        contacts too: there M = 0 stops the flux, and ν is not 0; ν = 0 at a contact
+        made a spurious mode with σ ∝ h).  With B = the V × V mobility matrix (positive
+        definite for k > 0) and the V × V₀ mass matrix N, ν = −σ B⁻¹ N φ, so that
+        A_k φ = −σ C φ, C = Nᵀ B⁻¹ N: symmetric; solved as C φ = ρ A_k φ (ρ = −1/σ)
+        where A_k = H + k² is definite (λ₀ + k² > 0), else A_k φ = τ C φ.  Dense (up
+        to :data:`SIGMA_DENSE_MAX` nodes per region); the largest σ over the regions."""
+        if not k > 0:
+            raise ValueError(f"k = {k}: the fitted rates need k > 0 (k = 0 keeps the mass)")
+        best = -np.inf
+        for region in self.free_regions():
+            if region.x.size > SIGMA_DENSE_MAX:
+                raise ValueError(
+                    f"a free region of {region.x.size} nodes: the fitted rates are dense, "
+                    f"up to {SIGMA_DENSE_MAX}"
+                )
+            A, M0, _ = _region_matrices(region, s_prime)
+            A = (A + k * k * M0).toarray()
+            B, N = _mobility_and_mass(region, k)
+            C = N.T @ sla.solve(B, N, assume_a="pos")
+            C = 0.5 * (C + C.T)
+            try:  # A_k definite: ρ = −1/σ, the slowest mode is the largest ρ
+                rho = sla.eigh(C, A, eigvals_only=True)
+                sig = -1.0 / rho[rho > 0]
+            except np.linalg.LinAlgError:  # A_k indefinite: growing modes
+                tau = sla.eigh(A, C, eigvals_only=True)
+                sig = -tau
+            best = max(best, float(np.max(sig)))
+        return best
+
+
+def _mobility_and_mass(region: FreeRegion, k: float):
+    """B = ∫ M φᵢ′φⱼ′ + k² ∫ M φᵢφⱼ on all the region's nodes (M = g_h²), and the mass
+    matrix with its columns at the nodes that are not walls (dense)."""
+    x, g = region.x, region.g
+    m = x.size
+    t, wq = np.polynomial.legendre.leggauss(4)
+    t = 0.5 * (t + 1.0)
+    h = np.diff(x)
+    gq = g[:-1, None] * (1 - t) + g[1:, None] * t
+    Mq = gq * gq
+    wts = 0.5 * h[:, None] * wq[None, :]
+    mean = (Mq * wts).sum(1)  # ∫ M over each cell
+    N0, N1 = 1 - t, t
+    diag = np.zeros(m)
+    diag[:-1] += mean / h**2 + k * k * (Mq * N0 * N0 * wts).sum(1)
+    diag[1:] += mean / h**2 + k * k * (Mq * N1 * N1 * wts).sum(1)
+    off = -mean / h**2 + k * k * (Mq * N0 * N1 * wts).sum(1)
+    B = sp.diags([off, diag, off], [-1, 0, 1]).toarray()
+    mdiag = np.zeros(m)
+    mdiag[:-1] += h / 3
+    mdiag[1:] += h / 3
+    mass = sp.diags([h / 6, mdiag, h / 6], [-1, 0, 1]).toarray()
+    keep = np.ones(m, dtype=bool)
+    keep[0] = not region.wall_left
+    keep[-1] = not region.wall_right
+    return B, mass[:, keep]
 
 
 class ContactSolver:
@@ -347,7 +435,9 @@ class ContactSolver:
             left, right = self._layout[k]
             walls.append((left is not None, right is not None))
         margin = self.core_margin(xc, mu)
-        return ContactState(regions, walls, xc, self._signs.copy(), float(mu), it, margin, history)
+        return ContactState(
+            regions, walls, xc, self._signs.copy(), float(mu), it, margin, history, self._layout
+        )
 
     def core_margin(self, xc, mu) -> float:
         """min over the cores of their w, W(x) = sign (μ_s + s(sign, x))."""
@@ -414,7 +504,7 @@ class ContactSolver:
             np.interp(np.linspace(xs[0], xs[-1], m + 1), xs, psi)
             for (xs, psi), m in zip(state.regions, cells)
         ]
-        out = self.solve(self._layout, state.signs, state.contacts, psis, state.mu, **kw)
+        out = self.solve(state.layout, state.signs, state.contacts, psis, state.mu, **kw)
         self._check(out)
         return out
 

@@ -515,7 +515,15 @@ class RadialStability(SteadySolver):
         return k
 
     def sigma_max(self, k: float) -> float:
-        """The rightmost growth rate at k > 0."""
+        """The rightmost growth rate at k > 0: of the contact-fitted state's free regions
+        where λ₀ comes from it (:meth:`contacts`,
+        :meth:`~fem_drum.stability.contact.ContactState.sigma`), else of the pencil.
+        In a saturated core the w pencil also has modes of η alone, δψ = sech² w_s η of
+        relative size e^{−2W}, which decay at about −k² − (a radial rate) and can be its
+        rightmost (R = 8, a = 1, k = 1: −1.1737 at x = ±8, where δψ/η ≤ 3e-11; the
+        interface mode −1.513 on 5120 cells, fitted −1.5005; docs/stability.md)."""
+        if self.lambda0_used() == "contacts":
+            return self.contacts().state.sigma(k, self._numpy_drive()[1])
         return float(self.rates(k)[0])
 
     def radial_rate(self) -> float:

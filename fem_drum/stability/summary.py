@@ -49,7 +49,7 @@ def report(problem: RadialStability, d: Dispersion, L: float | None = None) -> l
         f"λ_min(f″ − ∂²ₓ)   {d.lambda0:+.6g}"
         + (f" → band edge k_c = {d.k_cut:.6g}" if d.k_cut else "")
         + _lambda0_source(problem),
-        f"long waves        dμ_s/dmean = {d.mu_slope:+.6g}, σ/k² → {d.long_wave_slope:+.6g}",
+        _long_waves(problem, d),
     ]
     if d.k_cut > 0:
         lines.append(
@@ -87,3 +87,14 @@ def _lambda0_source(problem: RadialStability) -> str:
         + ("" if fitted.converged else ", not settled")
         + ")"
     )
+
+
+def _long_waves(problem: RadialStability, d: Dispersion) -> str:
+    """σ/k² as k → 0: the whole drum's, or each free region's where the cores (no
+    current) keep the regions' masses apart (contacts placed)."""
+    text = f"long waves        dμ_s/dmean = {d.mu_slope:+.6g}, σ/k² → "
+    if problem.lambda0_used() != "contacts":
+        return text + f"{d.long_wave_slope:+.6g}"
+    slopes = problem.contacts().state.long_wave_slopes(problem._numpy_drive()[1])
+    values = ", ".join(f"{v:+.6g}" for v in slopes)
+    return f"{text}{values} (each free region: no current through the cores)"
