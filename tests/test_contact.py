@@ -145,7 +145,7 @@ def test_without_a_core_it_is_the_psi_problem():
 def test_axial_rates_without_a_core_are_the_pencils():
     # R = 4, a = 0.03 (bands): the fitted rates (one region, natural ends, P1 on 64
     # cells) against the w pencil's on 320 cells: both O(h²), measured 4.9e-5 relative
-    # at k = 0.1 and 6.7e-6 at k = 0.5
+    # at k = 0.1 and 6.6e-6 at k = 0.5
     p = RadialStability(scene(4.0, 0.03, 320), unknown="w", lambda0_method="contacts")
     try:
         p.steady_state()
