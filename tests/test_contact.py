@@ -174,6 +174,16 @@ def test_axial_rates_of_a_saturated_state_settle_under_refinement(r8):
     assert abs(values[-1] - values[-2]) < 0.01 * abs(values[-1])
 
 
+def test_sparse_axial_rates_are_the_dense_ones(r8):
+    # shift-invert on the mixed pencil (large regions) against the dense symmetric
+    # problem: the same σ to the eigen solvers' tolerance (measured ≤ 1.4e-10 relative)
+    _, states, s_prime = halvings(r8, 1, cells_across=16)
+    for st in states:
+        for k in (0.1, 1.0):
+            dense, sparse = st.sigma(k, s_prime), st.sigma(k, s_prime, dense_max=0)
+            assert sparse == pytest.approx(dense, rel=1e-8)
+
+
 def test_long_waves_of_a_saturated_state_keep_each_regions_mass(r8):
     # the cores carry no current: as k → 0, σ/k² tends to each free region's own
     # −∫M / ∫H⁻¹1 (R = 16, a = 1: −0.90151 at k = 0.01 against −0.90147), at O(k²)

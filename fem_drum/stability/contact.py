@@ -52,8 +52,9 @@ W_MIN = 20.0
 CONTACT_STEP = 2.0
 # a step keeps 1 − |ψ| ≥ this fraction of its value at each free node
 TO_THE_BOUNDARY = 0.1
-# free regions up to this many nodes get their axial rates (ContactState.sigma) densely
-SIGMA_DENSE_MAX = 3000
+# free regions up to this many nodes get their axial rates (ContactState.sigma) densely,
+# larger ones by shift-invert
+SIGMA_DENSE_MAX = 1500
 # the complex step
 _EPS = 1e-30
 
@@ -121,7 +122,7 @@ class ContactState:
             out.append(-mobility / float(one @ (M0 @ u)))
         return out
 
-    def sigma(self, k: float, s_prime) -> float:
+    def sigma(self, k: float, s_prime, dense_max: int | None = None) -> float:
         """σ_max(k) of the axial mode e^{iky} about this state, k > 0, on each free region
         (the cores have no mobility, the contacts are walls for δψ):
 
@@ -133,20 +134,23 @@ class ContactState:
         made a spurious mode with σ ∝ h).  With B = the V × V mobility matrix (positive
         definite for k > 0) and the V × V₀ mass matrix N, ν = −σ B⁻¹ N φ, so that
         A_k φ = −σ C φ, C = Nᵀ B⁻¹ N: symmetric; solved as C φ = ρ A_k φ (ρ = −1/σ)
-        where A_k = H + k² is definite (λ₀ + k² > 0), else A_k φ = τ C φ.  Dense (up
-        to :data:`SIGMA_DENSE_MAX` nodes per region); the largest σ over the regions."""
+        where A_k = H + k² is definite (λ₀ + k² > 0), else A_k φ = τ C φ; the largest σ
+        over the regions.  Dense up to ``dense_max`` nodes per region; larger regions by
+        shift-invert on the mixed pencil (SuperLU, ARPACK) about a shift just above 0,
+        which needs λ₀ + k² > 0 there (then every σ < 0 and the nearest is the
+        rightmost; ValueError otherwise)."""
         if not k > 0:
             raise ValueError(f"k = {k}: the fitted rates need k > 0 (k = 0 keeps the mass)")
+        dense_max = SIGMA_DENSE_MAX if dense_max is None else dense_max
         best = -np.inf
         for region in self.free_regions():
-            if region.x.size > SIGMA_DENSE_MAX:
-                raise ValueError(
-                    f"a free region of {region.x.size} nodes: the fitted rates are dense, "
-                    f"up to {SIGMA_DENSE_MAX}"
-                )
-            A, M0, _ = _region_matrices(region, s_prime)
-            A = (A + k * k * M0).toarray()
+            A, M0, floor = _region_matrices(region, s_prime)
+            A = A + k * k * M0
             B, N = _mobility_and_mass(region, k)
+            if region.x.size > dense_max:
+                best = max(best, _rightmost_sparse(A, M0, B, N, floor + k * k))
+                continue
+            A, B, N = A.toarray(), B.toarray(), N.toarray()
             C = N.T @ sla.solve(B, N, assume_a="pos")
             C = 0.5 * (C + C.T)
             try:  # A_k definite: ρ = −1/σ, the slowest mode is the largest ρ
@@ -159,9 +163,28 @@ class ContactState:
         return best
 
 
+def _rightmost_sparse(A, M0, B, N, floor) -> float:
+    """The rightmost σ of the mixed pencil (the V rows σ N φ + B ν = 0, the V₀ rows
+    A φ − Nᵀ ν = 0) for λ_min(A, M0) > 0: shift-invert just above 0."""
+    if not _smallest(A, M0, floor) > 0:
+        raise ValueError("the fitted rates of a large region need λ₀ + k² > 0 there")
+    n, n0 = B.shape[0], A.shape[0]
+    L = sp.bmat([[None, -B], [A, -N.T]], format="csc")
+    Rm = sp.bmat(
+        [[N, sp.csr_matrix((n, n))], [sp.csr_matrix((n0, n0)), sp.csr_matrix((n0, n))]],
+        format="csc",
+    )
+    shift = 1e-8
+    lu = spla.splu((L - shift * Rm).tocsc())
+    op = spla.LinearOperator((n + n0, n + n0), matvec=lambda v: lu.solve(Rm @ v), dtype=float)
+    theta = spla.eigs(op, k=4, which="LM", return_eigenvectors=False, tol=1e-12)
+    theta = theta[np.abs(theta) > 0]
+    return float(np.max((shift + 1.0 / theta).real))
+
+
 def _mobility_and_mass(region: FreeRegion, k: float):
     """B = ∫ M φᵢ′φⱼ′ + k² ∫ M φᵢφⱼ on all the region's nodes (M = g_h²), and the mass
-    matrix with its columns at the nodes that are not walls (dense)."""
+    matrix with its columns at the nodes that are not walls (sparse)."""
     x, g = region.x, region.g
     m = x.size
     t, wq = np.polynomial.legendre.leggauss(4)
@@ -176,11 +199,11 @@ def _mobility_and_mass(region: FreeRegion, k: float):
     diag[:-1] += mean / h**2 + k * k * (Mq * N0 * N0 * wts).sum(1)
     diag[1:] += mean / h**2 + k * k * (Mq * N1 * N1 * wts).sum(1)
     off = -mean / h**2 + k * k * (Mq * N0 * N1 * wts).sum(1)
-    B = sp.diags([off, diag, off], [-1, 0, 1]).toarray()
+    B = sp.diags([off, diag, off], [-1, 0, 1], format="csr")
     mdiag = np.zeros(m)
     mdiag[:-1] += h / 3
     mdiag[1:] += h / 3
-    mass = sp.diags([h / 6, mdiag, h / 6], [-1, 0, 1]).toarray()
+    mass = sp.diags([h / 6, mdiag, h / 6], [-1, 0, 1], format="csc")
     keep = np.ones(m, dtype=bool)
     keep[0] = not region.wall_left
     keep[-1] = not region.wall_right
