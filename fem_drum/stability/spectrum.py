@@ -523,7 +523,10 @@ class RadialStability(SteadySolver):
         rightmost (R = 8, a = 1, k = 1: −1.1737 at x = ±8, where δψ/η ≤ 3e-11; the
         interface mode −1.513 on 5120 cells, fitted −1.5005; docs/stability.md)."""
         if self.lambda0_used() == "contacts":
-            return self.contacts().state.sigma(k, self._numpy_drive()[1])
+            try:
+                return self.contacts().state.sigma(k, self._numpy_drive()[1])
+            except ValueError as exc:  # a large region with growing modes
+                _log.warning(f"σ({k:g}) from the w pencil: {exc}")
         return float(self.rates(k)[0])
 
     def radial_rate(self) -> float:
