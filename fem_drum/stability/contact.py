@@ -18,7 +18,9 @@ contact and a drum wall) P1 in ψ on a uniform mesh of the region,
 ψ = ±1 (the core's sign) at each contact, natural at the drum walls.  The equation of a
 contact node (its test function restricted to the free side: the reaction, ψ′(x_c)) is
 the equation that places x_c, so that ψ is C¹ there as the w-state is; the mass
-constraint ∫_free ψ + Σ_cores ±|core| = mean |Ω| gives μ_s.  Newton on (ψ at the free
+constraint ∫_free ψ + Σ_cores ±|core| = mean |Ω| gives μ_s.  In the cell next to a
+contact 1 − |ψ| is the parabola through the contact and the free node (as the state
+is), so that artanh ψ's logarithm gets its weight there.  Newton on (ψ at the free
 nodes, x_c, μ_s), with the derivatives in x_c by complex step (the region's nodes move
 with its contacts) and a fraction-to-the-boundary step in ψ.  NumPy/SciPy on arrays
 that every rank holds: every rank computes the same.
@@ -30,7 +32,9 @@ contact's layer ~e^{−W} wide.  :attr:`ContactState.core_margin` reports min W.
 λ₀ of this state (:meth:`ContactState.lambda0`) is the walls' discretisation
 (:mod:`fem_drum.stability.walls`) on the fitted nodes, g = √(1 − ψ²) at each node and 0
 at the contacts, where they are: no line fit and no dependence on node placement.
-Measured in docs/stability.md, "Contacts placed".
+Its axial rates (:meth:`ContactState.sigma`) are the free regions' (the cores carry no
+current; each region keeps its mass, :meth:`ContactState.long_wave_slopes`).  Measured
+in docs/stability.md, "Contacts placed" and "Axial rates of the fitted state".
 """
 
 from __future__ import annotations
