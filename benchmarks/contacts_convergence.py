@@ -62,7 +62,7 @@ def element_states(R, a, cells_list, comm):
                 )
                 if cells == N:
                     guess = (x, w)
-                last = (x, w, state.mu, p._numpy_drive(), p.physics.interval)
+                last = (x, w, state.mu, p.numpy_drive(), p.physics.interval)
             finally:
                 p.destroy()
             r = rows[-1]

@@ -42,7 +42,7 @@ def solved(R, a, cells, comm=MPI.COMM_WORLD):
             "used": p.lambda0_used(),
             "walls": p.lambda0_walls(),
             "fitted": fitted,
-            "drive": p._numpy_drive(),
+            "drive": p.numpy_drive(),
             "interval": p.physics.interval,
         }
     finally:
@@ -120,7 +120,7 @@ def test_lambda0_of_one_state_converges_at_second_order_on_its_nodes(r8):
     errors = []
     for step in (64, 32, 16, 8):
         regs = [(x[::step], p[::step]) for x, p in fine.regions]
-        sub = ContactState(regs, fine.walls, fine.contacts, fine.signs, fine.mu)
+        sub = ContactState(regs, fine.layout, fine.contacts, fine.signs, fine.mu)
         errors.append(abs(sub.lambda0(s_prime) - ref))
     p = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(np.abs(p - 2.0) < 0.3), p
@@ -150,7 +150,7 @@ def test_axial_rates_without_a_core_are_the_pencils():
     try:
         p.steady_state()
         fitted = p.contacts().state
-        _, s_prime = p._numpy_drive()
+        _, s_prime = p.numpy_drive()
         pairs = [(p.sigma_max(k), fitted.sigma(k, s_prime)) for k in (0.1, 0.2735, 0.5)]
     finally:
         p.destroy()

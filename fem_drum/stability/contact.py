@@ -46,7 +46,15 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from fem_drum.stability.walls import FreeRegion, _region_matrices, _smallest, free_regions
+from fem_drum.stability.walls import (
+    FreeRegion,
+    _cell_points,
+    _p1_mass,
+    _region_matrices,
+    _smallest,
+    _unknowns,
+    free_regions,
+)
 
 # Gauss points per cell (artanh ψ has a log singularity at a contact, integrable)
 GAUSS_POINTS = 6
@@ -73,15 +81,19 @@ class ContactState:
     contacts (x_c and the sign of the core beyond each), μ_s."""
 
     regions: list[tuple[np.ndarray, np.ndarray]]
-    walls: list[tuple[bool, bool]]  # (left, right) end of each region is a contact
+    # each region's (left, right): the index of the contact at that end, None at a wall
+    layout: list
     contacts: np.ndarray
     signs: np.ndarray
     mu: float
     iterations: int = 0
     core_margin: float = float("nan")
     history: list = field(default_factory=list)
-    # each region's (left, right): the index of the contact at that end, None at a wall
-    layout: list = field(default_factory=list)
+
+    @property
+    def walls(self) -> list[tuple[bool, bool]]:
+        """Whether each region's (left, right) end is a contact."""
+        return [(left is not None, right is not None) for left, right in self.layout]
 
     @property
     def cells(self) -> int:
@@ -118,11 +130,8 @@ class ContactState:
             A, M0, _ = _region_matrices(region, s_prime)
             one = np.ones(A.shape[0])
             u = spla.spsolve(A.tocsc(), M0 @ one)
-            t, wq = np.polynomial.legendre.leggauss(4)
-            t = 0.5 * (t + 1.0)
-            h = np.diff(region.x)
-            gq = region.g[:-1, None] * (1 - t) + region.g[1:, None] * t
-            mobility = float(((gq * gq) * 0.5 * h[:, None] * wq[None, :]).sum())
+            _, wts, gq = _cell_points(region)
+            mobility = float((gq * gq * wts).sum())  # ∫ M
             out.append(-mobility / float(one @ (M0 @ u)))
         return out
 
@@ -179,7 +188,7 @@ def _rightmost_sparse(A, M0, B, N, floor) -> float:
         format="csc",
     )
     shift = 1e-8
-    lu = spla.splu((L - shift * Rm).tocsc())
+    lu = spla.splu(L - shift * Rm)
     op = spla.LinearOperator((n + n0, n + n0), matvec=lambda v: lu.solve(Rm @ v), dtype=float)
     theta = spla.eigs(op, k=4, which="LM", return_eigenvectors=False, tol=1e-12)
     theta = theta[np.abs(theta) > 0]
@@ -189,29 +198,17 @@ def _rightmost_sparse(A, M0, B, N, floor) -> float:
 def _mobility_and_mass(region: FreeRegion, k: float):
     """B = ∫ M φᵢ′φⱼ′ + k² ∫ M φᵢφⱼ on all the region's nodes (M = g_h²), and the mass
     matrix with its columns at the nodes that are not walls (sparse)."""
-    x, g = region.x, region.g
-    m = x.size
-    t, wq = np.polynomial.legendre.leggauss(4)
-    t = 0.5 * (t + 1.0)
-    h = np.diff(x)
-    gq = g[:-1, None] * (1 - t) + g[1:, None] * t
+    t, wts, gq = _cell_points(region)
+    h = np.diff(region.x)
     Mq = gq * gq
-    wts = 0.5 * h[:, None] * wq[None, :]
     mean = (Mq * wts).sum(1)  # ∫ M over each cell
     N0, N1 = 1 - t, t
-    diag = np.zeros(m)
+    diag = np.zeros(region.x.size)
     diag[:-1] += mean / h**2 + k * k * (Mq * N0 * N0 * wts).sum(1)
     diag[1:] += mean / h**2 + k * k * (Mq * N1 * N1 * wts).sum(1)
     off = -mean / h**2 + k * k * (Mq * N0 * N1 * wts).sum(1)
     B = sp.diags([off, diag, off], [-1, 0, 1], format="csr")
-    mdiag = np.zeros(m)
-    mdiag[:-1] += h / 3
-    mdiag[1:] += h / 3
-    mass = sp.diags([h / 6, mdiag, h / 6], [-1, 0, 1], format="csc")
-    keep = np.ones(m, dtype=bool)
-    keep[0] = not region.wall_left
-    keep[-1] = not region.wall_right
-    return B, mass[:, keep]
+    return B, _p1_mass(region.x).tocsc()[:, _unknowns(region)]
 
 
 class ContactSolver:
@@ -455,15 +452,10 @@ class ContactSolver:
                 f"(last step: α = {history[-1][1]:.3g}, |δψ| = {history[-1][2]:.3g}, "
                 f"|δx_c| = {history[-1][3]:.3g})"
             )
-        regions, walls = [], []
-        for k, psi in enumerate(psis):
-            xl, xr = self._ends(k, xc)
-            regions.append((np.linspace(xl, xr, psi.size), psi))
-            left, right = self._layout[k]
-            walls.append((left is not None, right is not None))
+        regions = [(np.linspace(*self._ends(k, xc), psi.size), psi) for k, psi in enumerate(psis)]
         margin = self.core_margin(xc, mu)
         return ContactState(
-            regions, walls, xc, self._signs.copy(), float(mu), it, margin, history, self._layout
+            regions, self._layout, xc, self._signs.copy(), float(mu), it, margin, history
         )
 
     def core_margin(self, xc, mu) -> float:

@@ -346,18 +346,25 @@ class RadialStability(SteadySolver):
         """The method :meth:`lambda0` takes for the current state: "auto" resolved
         (contacts where :meth:`contacts` succeeds, walls where the state saturates
         otherwise, else the pencil)."""
-        if self._lambda0_method == "auto":
-            if not self.saturated():
-                return "pencil"
+        if self._lambda0_method != "auto":
+            return self._lambda0_method
+        # once per state: σ_max asks for every k, and saturated() gathers the state
+        cached = getattr(self, "_used", None)
+        if cached is not None and cached[0] is self.state:
+            return cached[1]
+        used = "contacts"
+        if not self.saturated():
+            used = "pencil"
+        else:
             try:
                 self.contacts()
             except (ContactSolveError, ValueError) as exc:
                 _log.info(f"λ₀ by walls: no contact-fitted state ({exc})")
-                return "walls"
-            return "contacts"
-        return self._lambda0_method
+                used = "walls"
+        self._used = (self.state, used)
+        return used
 
-    def _numpy_drive(self):
+    def numpy_drive(self):
         """s(ψ, x) and ∂s/∂ψ at the current parameters, NumPy (real or complex)."""
         p, phys = self.parameters(), self.physics
         fixed = dataclasses.replace(phys, live=frozenset(), **p)
@@ -381,7 +388,7 @@ class RadialStability(SteadySolver):
             if isinstance(cached[1], Exception):
                 raise cached[1]
             return cached[1]
-        fixed, s_prime = self._numpy_drive()
+        fixed, s_prime = self.numpy_drive()
         x, w = self.gather_unknown()
         if not self.entropy:
             w = np.arctanh(np.clip(w, -1.0 + 1e-16, 1.0 - 1e-16))
@@ -425,14 +432,7 @@ class RadialStability(SteadySolver):
         x, u = self.gather_unknown()
         if not self.entropy:
             u = np.arctanh(np.clip(u, -1.0 + 1e-16, 1.0 - 1e-16))
-        p, phys = self.parameters(), self.physics
-
-        def s_prime(xq, psi):  # ∂s/∂ψ = b + c q + 2 d q ψ + 3 e q ψ²
-            q = phys.q(xq)
-            return (
-                p["b"] + p["c"] * q + 2 * float(phys.d) * q * psi + 3 * float(phys.e) * q * psi**2
-            )
-
+        _, s_prime = self.numpy_drive()
         return wall_lambda0(x, u, s_prime)
 
     def _upper_bound(self, k: float) -> float:
@@ -524,7 +524,7 @@ class RadialStability(SteadySolver):
         interface mode −1.513 on 5120 cells, fitted −1.5005; docs/stability.md)."""
         if self.lambda0_used() == "contacts":
             try:
-                return self.contacts().state.sigma(k, self._numpy_drive()[1])
+                return self.contacts().state.sigma(k, self.numpy_drive()[1])
             except ValueError as exc:  # a large region with growing modes
                 _log.warning(f"σ({k:g}) from the w pencil: {exc}")
         return float(self.rates(k)[0])

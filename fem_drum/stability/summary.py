@@ -95,6 +95,6 @@ def _long_waves(problem: RadialStability, d: Dispersion) -> str:
     text = f"long waves        dμ_s/dmean = {d.mu_slope:+.6g}, σ/k² → "
     if problem.lambda0_used() != "contacts":
         return text + f"{d.long_wave_slope:+.6g}"
-    slopes = problem.contacts().state.long_wave_slopes(problem._numpy_drive()[1])
+    slopes = problem.contacts().state.long_wave_slopes(problem.numpy_drive()[1])
     values = ", ".join(f"{v:+.6g}" for v in slopes)
     return f"{text}{values} (each free region: no current through the cores)"

@@ -162,35 +162,52 @@ def free_regions(x: np.ndarray, w: np.ndarray, g_min: float = G_MIN) -> list[Fre
     return regions
 
 
-def _region_matrices(region: FreeRegion, s_prime):
-    """(A, M) of the region (walls removed): A = stiffness + ∫ (1/g_h² − s′) φᵢφⱼ."""
-    x, g = region.x, region.g
-    m = x.size
+def _cell_points(region: FreeRegion):
+    """The region's cells at :data:`GAUSS_POINTS` Gauss points: (t on [0, 1], the
+    weights times the cell length, g_h there), each (cells, points)."""
     t, wq = np.polynomial.legendre.leggauss(GAUSS_POINTS)
     t = 0.5 * (t + 1.0)
+    h = np.diff(region.x)
+    gq = region.g[:-1, None] * (1 - t) + region.g[1:, None] * t
+    return t, 0.5 * h[:, None] * wq[None, :], gq
+
+
+def _unknowns(region: FreeRegion) -> np.ndarray:
+    """The region's nodes that are not walls."""
+    keep = np.ones(region.x.size, dtype=bool)
+    keep[0] = not region.wall_left
+    keep[-1] = not region.wall_right
+    return keep
+
+
+def _p1_mass(x: np.ndarray):
+    """The P1 mass matrix on the nodes ``x`` (all of them), CSR."""
+    h = np.diff(x)
+    mdiag = np.zeros(x.size)
+    mdiag[:-1] += h / 3
+    mdiag[1:] += h / 3
+    return sp.diags([h / 6, mdiag, h / 6], [-1, 0, 1], format="csr")
+
+
+def _region_matrices(region: FreeRegion, s_prime):
+    """(A, M) of the region (walls removed): A = stiffness + ∫ (1/g_h² − s′) φᵢφⱼ."""
+    x = region.x
+    m = x.size
+    t, wts, gq = _cell_points(region)
     h = np.diff(x)  # (m − 1,)
-    xq = x[:-1, None] + h[:, None] * t[None, :]  # (cells, points)
-    gq = g[:-1, None] * (1 - t) + g[1:, None] * t
+    xq = x[:-1, None] + h[:, None] * t
     sign = np.where(region.sign[:-1, None] != 0, region.sign[:-1, None], 1.0)
     psi = sign * np.sqrt(np.clip(1.0 - gq * gq, 0.0, 1.0))
     V = 1.0 / (gq * gq) - s_prime(xq, psi)
-    wts = 0.5 * h[:, None] * wq[None, :]
     N0, N1 = 1 - t, t
     diag = np.zeros(m)
     off = np.zeros(m - 1)
-    mdiag = np.zeros(m)
-    moff = np.zeros(m - 1)
     diag[:-1] += 1 / h + (V * N0 * N0 * wts).sum(1)
     diag[1:] += 1 / h + (V * N1 * N1 * wts).sum(1)
     off += -1 / h + (V * N0 * N1 * wts).sum(1)
-    mdiag[:-1] += h / 3
-    mdiag[1:] += h / 3
-    moff += h / 6
-    keep = np.ones(m, dtype=bool)
-    keep[0] = not region.wall_left
-    keep[-1] = not region.wall_right
+    keep = _unknowns(region)
     A = sp.diags([off, diag, off], [-1, 0, 1], format="csr")[keep][:, keep]
-    M = sp.diags([moff, mdiag, moff], [-1, 0, 1], format="csr")[keep][:, keep]
+    M = _p1_mass(x)[keep][:, keep]
     return A, M, float(V.min())
 
 
